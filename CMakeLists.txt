@@ -1,0 +1,120 @@
+cmake_minimum_required(VERSION 3.25)
+project(lde VERSION 0.1.0 LANGUAGES CXX)
+
+# ---------------------------------------------------------------------------------------------
+# Options
+option(LDE_BUILD_TESTS "Build the GoogleTest suites" ON)
+option(LDE_BUILD_BENCH "Build the Google Benchmark micro-benchmarks" OFF)
+option(LDE_SANITIZE "ASan + UBSan for the torch-free code (disables the torch targets)" OFF)
+option(LDE_WITH_TORCH "Build lde_nn and the torch commands (LibTorch)" ON)
+
+if(LDE_SANITIZE)
+  set(LDE_WITH_TORCH OFF)
+  message(STATUS "LDE_SANITIZE=ON: building only the torch-free code, with ASan + UBSan")
+endif()
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+# ccache, made to accept precompiled headers (ccache 4.7 takes its settings from the environment).
+find_program(LDE_CCACHE ccache)
+if(LDE_CCACHE)
+  set(_lde_launcher ${CMAKE_COMMAND} -E env
+      CCACHE_SLOPPINESS=pch_defines,time_macros,include_file_mtime,include_file_ctime
+      ${LDE_CCACHE})
+  set(CMAKE_CXX_COMPILER_LAUNCHER ${_lde_launcher})
+  message(STATUS "Using ccache: ${LDE_CCACHE}")
+endif()
+
+# ---------------------------------------------------------------------------------------------
+# Dependencies (Debian packages, see scripts/setup.sh)
+find_package(Threads REQUIRED)
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(fmt REQUIRED)
+find_package(spdlog REQUIRED)
+find_package(yaml-cpp REQUIRED)
+find_package(nlohmann_json 3.10 REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(embree 3 REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(CAIRO REQUIRED IMPORTED_TARGET cairo)
+find_library(LZF_LIBRARY lzf REQUIRED)
+find_path(LZF_INCLUDE_DIR lzf.h PATH_SUFFIXES liblzf REQUIRED)
+
+set(LDE_WARNINGS -Wall -Wextra -Wpedantic -Wno-sign-compare)
+
+set(LDE_SANITIZE_FLAGS)
+if(LDE_SANITIZE)
+  set(LDE_SANITIZE_FLAGS -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+endif()
+
+# ---------------------------------------------------------------------------------------------
+# lde_core: every torch-free module. Each module is a folder; sources are collected per folder so
+# that adding a file needs no edit here.
+set(LDE_CORE_MODULES core io sim comm labels eval viz)
+set(LDE_NN_MODULES nn adapt experiment)
+
+set(_core_sources)
+foreach(m IN LISTS LDE_CORE_MODULES)
+  file(GLOB _s CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/${m}/*.cpp)
+  list(APPEND _core_sources ${_s})
+endforeach()
+
+add_library(lde_core STATIC ${_core_sources})
+add_library(lde::core ALIAS lde_core)
+target_include_directories(lde_core PUBLIC ${CMAKE_SOURCE_DIR}/include)
+target_include_directories(lde_core PRIVATE ${LZF_INCLUDE_DIR})
+target_compile_options(lde_core PRIVATE ${LDE_WARNINGS} ${LDE_SANITIZE_FLAGS})
+target_link_options(lde_core PUBLIC ${LDE_SANITIZE_FLAGS})
+target_link_libraries(lde_core
+  PUBLIC Eigen3::Eigen fmt::fmt spdlog::spdlog Threads::Threads
+  PRIVATE yaml-cpp nlohmann_json::nlohmann_json embree PkgConfig::CAIRO ${LZF_LIBRARY})
+# nlohmann-json is header-only and used in io's public headers (detections carry extra keys).
+target_link_libraries(lde_core PUBLIC nlohmann_json::nlohmann_json)
+
+# ---------------------------------------------------------------------------------------------
+# lde_nn: the LibTorch modules, with a precompiled header for torch.
+if(LDE_WITH_TORCH)
+  find_package(Torch REQUIRED)
+  set(_nn_sources)
+  foreach(m IN LISTS LDE_NN_MODULES)
+    file(GLOB _s CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/${m}/*.cpp)
+    list(APPEND _nn_sources ${_s})
+  endforeach()
+  add_library(lde_nn STATIC ${_nn_sources})
+  add_library(lde::nn ALIAS lde_nn)
+  target_link_libraries(lde_nn PUBLIC lde_core ${TORCH_LIBRARIES} PRIVATE yaml-cpp)
+  target_compile_options(lde_nn PRIVATE ${LDE_WARNINGS})
+  target_precompile_headers(lde_nn PUBLIC ${CMAKE_SOURCE_DIR}/include/lde/nn/torch_pch.hpp)
+endif()
+
+# ---------------------------------------------------------------------------------------------
+# The lde command line: apps/lde/*.cpp always, apps/lde/nn/*.cpp (torch commands) when torch is on.
+file(GLOB _cli_sources CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/apps/lde/*.cpp)
+if(LDE_WITH_TORCH)
+  file(GLOB _cli_nn_sources CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/apps/lde/nn/*.cpp)
+  list(APPEND _cli_sources ${_cli_nn_sources})
+endif()
+add_executable(lde ${_cli_sources})
+target_compile_options(lde PRIVATE ${LDE_WARNINGS} ${LDE_SANITIZE_FLAGS})
+target_link_libraries(lde PRIVATE lde_core CLI11::CLI11 yaml-cpp nlohmann_json::nlohmann_json)
+if(LDE_WITH_TORCH)
+  target_link_libraries(lde PRIVATE lde_nn)
+  target_compile_definitions(lde PRIVATE LDE_WITH_TORCH=1)
+  target_precompile_headers(lde REUSE_FROM lde_nn)
+endif()
+
+# ---------------------------------------------------------------------------------------------
+if(LDE_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(LDE_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()

@@ -1,0 +1,52 @@
+#pragma once
+
+#include <cstddef>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "lde/core/frame.hpp"
+
+namespace lde::core {
+
+/// What a dataset says about itself.
+struct DatasetInfo {
+  std::string name;    // "sim:v2xsim", a path, ...
+  std::string domain;  // preset or dataset kind: source, v2xsim, dair, opv2v, ...
+  BevRange bev_range;  // evaluation / detection range in the learner frame
+};
+
+/// The split names (DESIGN §5: 8:1:1 by sequence). `train` is the paper's *adaptation* split on
+/// the target domains ("adaptation" is accepted as its alias), and the pretraining split on source.
+inline const std::vector<std::string>& standard_splits() {
+  static const std::vector<std::string> kSplits{"train", "val", "test"};
+  return kSplits;
+}
+
+/// A source of frames: the simulator, the native format on disk, or a real-dataset reader.
+/// Frames are indexed 0..size()-1; `split` lists the indices of one split in order.
+class Dataset {
+ public:
+  virtual ~Dataset() = default;
+
+  virtual DatasetInfo info() const = 0;
+  virtual std::size_t size() const = 0;
+  /// The frame at `i` (throws lde::Error when out of range or unreadable).
+  virtual Frame frame(std::size_t i) const = 0;
+  /// Split names this dataset has, in order.
+  virtual std::vector<std::string> split_names() const = 0;
+  /// Frame indices of a split (throws UsageError for an unknown name; "adaptation" = "train";
+  /// "all" = every frame).
+  std::vector<std::size_t> split(const std::string& name) const;
+
+ protected:
+  /// Implementations return the indices of a known split name, or throw UsageError.
+  virtual std::vector<std::size_t> split_indices(const std::string& name) const = 0;
+};
+
+/// Assigns sequences to train/val/test 8:1:1 deterministically, by the sequence order given
+/// (every 10 consecutive sequences: 8 train, 1 val, 1 test; fewer than 3 sequences: all train,
+/// with at least one in test when there are 2).
+std::vector<std::string> split_of_sequences(std::size_t n_sequences);
+
+}  // namespace lde::core

@@ -1,0 +1,20 @@
+#pragma once
+
+#include <torch/torch.h>
+
+#include "lde/core/frame.hpp"
+
+namespace lde::nn {
+
+/// The cloud's N×4 float32 buffer as a tensor, without a copy. The tensor borrows the memory: it
+/// must not outlive `cloud` (clone() it to keep it).
+torch::Tensor as_tensor(const core::PointCloud& cloud);
+
+/// Sets LibTorch's intra-op threads: `threads` > 0 as given, 0 = every hardware thread.
+/// Returns the number in effect. (LibTorch defaults to 1 on these machines.)
+int set_torch_threads(int threads);
+
+/// Parses "cpu", "cuda", "cuda:1"; throws UsageError for an unknown or unavailable device.
+torch::Device parse_device(const std::string& name);
+
+}  // namespace lde::nn

@@ -1,0 +1,42 @@
+# One GoogleTest binary per module (tests/<module>/*.cpp -> test_<module>), registered with CTest.
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+set(LDE_TEST_DATA_DIR ${CMAKE_CURRENT_SOURCE_DIR}/data)
+
+function(lde_module_tests module)
+  file(GLOB _s CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/*.cpp)
+  if(NOT _s)
+    return()
+  endif()
+  add_executable(test_${module} ${_s})
+  target_compile_options(test_${module} PRIVATE ${LDE_WARNINGS} ${LDE_SANITIZE_FLAGS})
+  target_compile_definitions(test_${module} PRIVATE
+    LDE_TEST_DATA_DIR="${LDE_TEST_DATA_DIR}"
+    LDE_BINARY_DIR="${CMAKE_BINARY_DIR}"
+    LDE_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+  target_link_libraries(test_${module} PRIVATE ${ARGN} GTest::gtest GTest::gtest_main GTest::gmock
+                        nlohmann_json::nlohmann_json yaml-cpp)
+  gtest_discover_tests(test_${module} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS ${module})
+endfunction()
+
+foreach(m IN LISTS LDE_CORE_MODULES)
+  lde_module_tests(${m} lde_core)
+endforeach()
+
+if(LDE_WITH_TORCH)
+  foreach(m IN LISTS LDE_NN_MODULES)
+    lde_module_tests(${m} lde_nn)
+    if(TARGET test_${m})
+      target_precompile_headers(test_${m} REUSE_FROM lde_nn)
+    endif()
+  endforeach()
+endif()
+
+# The CLI end to end (smoke tests): tests/cli/*.sh, each run with the lde binary as $1.
+file(GLOB _cli_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.sh)
+foreach(t IN LISTS _cli_tests)
+  get_filename_component(_name ${t} NAME_WE)
+  add_test(NAME cli.${_name} COMMAND bash ${t} $<TARGET_FILE:lde> ${LDE_TEST_DATA_DIR})
+  set_tests_properties(cli.${_name} PROPERTIES LABELS cli)
+endforeach()
