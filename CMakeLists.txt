@@ -55,28 +55,51 @@ if(LDE_SANITIZE)
 endif()
 
 # ---------------------------------------------------------------------------------------------
-# lde_core: every torch-free module. Each module is a folder; sources are collected per folder so
-# that adding a file needs no edit here.
-set(LDE_CORE_MODULES core io sim comm labels eval viz)
+# lde_core: every torch-free module. Each module is its own static library lde_<module> (sources
+# collected per folder, so adding a file needs no edit here) with the dependencies of DESIGN §2;
+# a module's tests link only that module, so a module builds and tests without the others.
+# lde_core links them all.
+set(LDE_CORE_MODULES core io sim comm labels eval viz data)
 set(LDE_NN_MODULES nn adapt experiment)
 
-set(_core_sources)
+set(LDE_DEPS_core Eigen3::Eigen fmt::fmt spdlog::spdlog Threads::Threads)
+set(LDE_DEPS_io lde_core_module yaml-cpp nlohmann_json::nlohmann_json ${LZF_LIBRARY})
+set(LDE_DEPS_sim lde_core_module embree)
+set(LDE_DEPS_comm lde_core_module)
+set(LDE_DEPS_labels lde_core_module)
+set(LDE_DEPS_eval lde_core_module)
+set(LDE_DEPS_viz lde_core_module PkgConfig::CAIRO)
+set(LDE_DEPS_data lde_io lde_sim)
+
+add_library(lde_core INTERFACE)
+add_library(lde::core ALIAS lde_core)
 foreach(m IN LISTS LDE_CORE_MODULES)
   file(GLOB _s CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/${m}/*.cpp)
-  list(APPEND _core_sources ${_s})
+  if(NOT _s)
+    continue()
+  endif()
+  set(_target lde_${m})
+  if(m STREQUAL "core")
+    set(_target lde_core_module)  # the `core` module; `lde_core` is the whole torch-free library
+  endif()
+  add_library(${_target} STATIC ${_s})
+  target_include_directories(${_target} PUBLIC ${CMAKE_SOURCE_DIR}/include)
+  target_include_directories(${_target} PRIVATE ${LZF_INCLUDE_DIR})
+  target_compile_options(${_target} PRIVATE ${LDE_WARNINGS} ${LDE_SANITIZE_FLAGS})
+  target_link_options(${_target} PUBLIC ${LDE_SANITIZE_FLAGS})
+  # nlohmann-json is header-only; io's public headers use it (detections keep extra keys).
+  set(_deps)
+  foreach(d IN LISTS LDE_DEPS_${m})
+    # A module that has no sources yet has no target; skip it instead of linking "-llde_x".
+    if(d MATCHES "^lde_" AND NOT TARGET ${d})
+      continue()
+    endif()
+    list(APPEND _deps ${d})
+  endforeach()
+  target_link_libraries(${_target} PUBLIC ${_deps} nlohmann_json::nlohmann_json)
+  target_link_libraries(lde_core INTERFACE ${_target})
+  set_property(GLOBAL APPEND PROPERTY LDE_MODULE_TARGETS ${_target})
 endforeach()
-
-add_library(lde_core STATIC ${_core_sources})
-add_library(lde::core ALIAS lde_core)
-target_include_directories(lde_core PUBLIC ${CMAKE_SOURCE_DIR}/include)
-target_include_directories(lde_core PRIVATE ${LZF_INCLUDE_DIR})
-target_compile_options(lde_core PRIVATE ${LDE_WARNINGS} ${LDE_SANITIZE_FLAGS})
-target_link_options(lde_core PUBLIC ${LDE_SANITIZE_FLAGS})
-target_link_libraries(lde_core
-  PUBLIC Eigen3::Eigen fmt::fmt spdlog::spdlog Threads::Threads
-  PRIVATE yaml-cpp nlohmann_json::nlohmann_json embree PkgConfig::CAIRO ${LZF_LIBRARY})
-# nlohmann-json is header-only and used in io's public headers (detections carry extra keys).
-target_link_libraries(lde_core PUBLIC nlohmann_json::nlohmann_json)
 
 # ---------------------------------------------------------------------------------------------
 # lde_nn: the LibTorch modules, with a precompiled header for torch.

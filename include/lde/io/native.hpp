@@ -1,0 +1,65 @@
+#pragma once
+// The native dataset format (DESIGN §4), versioned:
+//   DIR/dataset.yaml                          format_version, name, domain, bev_range, attributes
+//                                             (preset, seed, ...), splits (name -> sequences),
+//                                             frames (ordered list of {sequence, index})
+//   DIR/frames/<seq>/<index>/frame.json       timestamp, agents (id, kind, pose, lidar spec, own box,
+//                                             point count), objects (id, class, type, box, points
+//                                             per agent)
+//   DIR/frames/<seq>/<index>/agent_<id>.bin   float32 N×4 [x, y, z, intensity], little-endian
+// Every file is written under a temporary name and renamed into place; the whole dataset is
+// written into DIR.partial and renamed to DIR when complete, so an interrupted write leaves nothing
+// that looks like a dataset.
+
+#include <filesystem>
+#include <map>
+#include <string>
+
+#include "lde/core/dataset.hpp"
+#include "lde/core/progress.hpp"
+
+namespace lde::io {
+
+inline constexpr int kNativeFormatVersion = 1;
+
+struct NativeWriteOptions {
+  bool overwrite = false;  // replace an existing DIR (otherwise an existing DIR is an IoError)
+  std::map<std::string, std::string> attributes;  // extra metadata kept in dataset.yaml
+  ProgressOptions progress;
+};
+
+/// Writes every frame of `dataset` to `dir` (atomic, see above). Throws IoError / DataError.
+void write_native_dataset(const core::Dataset& dataset, const std::filesystem::path& dir,
+                          const NativeWriteOptions& options = {});
+
+/// A dataset in the native format. Opening reads and validates dataset.yaml; frames are read on
+/// demand. Every malformed file raises DataError naming the file and the field.
+class NativeDataset final : public core::Dataset {
+ public:
+  explicit NativeDataset(std::filesystem::path dir);
+
+  core::DatasetInfo info() const override;
+  std::size_t size() const override;
+  core::Frame frame(std::size_t i) const override;
+  std::vector<std::string> split_names() const override;
+  const std::map<std::string, std::string>& attributes() const { return attributes_; }
+  const std::filesystem::path& dir() const { return dir_; }
+
+ protected:
+  std::vector<std::size_t> split_indices(const std::string& name) const override;
+
+ private:
+  std::filesystem::path dir_;
+  core::DatasetInfo info_;
+  std::map<std::string, std::string> attributes_;
+  std::vector<std::pair<std::string, int>> frames_;  // (sequence, index)
+  std::map<std::string, std::vector<std::size_t>> splits_;
+  std::vector<std::string> split_order_;
+};
+
+/// Writes one frame's files into `frame_dir` (used by write_native_dataset and by converters).
+void write_native_frame(const core::Frame& frame, const std::filesystem::path& frame_dir);
+/// Reads one frame's files from `frame_dir`.
+core::Frame read_native_frame(const std::filesystem::path& frame_dir);
+
+}  // namespace lde::io
