@@ -1,0 +1,225 @@
+#pragma once
+// Sparse voxel occupancy of one LiDAR cloud and an exact voxel traversal (Amanatides & Woo, "A Fast
+// Voxel Traversal Algorithm for Ray Tracing", Eurographics 1987), used by the FoV filter's
+// line-of-sight test (DESIGN §9).
+//
+// Storage: occupied voxels are grouped in bricks of 8×8×8 voxels (a 512-bit mask each) kept in an
+// open-addressing hash table keyed by the brick coordinates, so memory is proportional to the
+// occupied space, not to the scene extent. The points of every brick are kept (sorted by brick), so
+// a caller can ask which points make a voxel occupied (the filter's "the target's own points do not
+// occupy" rule) without rebuilding the occupancy per target.
+
+#include <Eigen/Core>
+#include <array>
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <limits>
+#include <span>
+#include <vector>
+
+namespace lde::labels {
+
+/// Integer voxel coordinates: voxel (i, j, k) covers [i·s, (i+1)·s) × [j·s, (j+1)·s) × [k·s, (k+1)·s)
+/// for voxel size s, in the cloud's frame.
+struct VoxelKey {
+  std::int32_t x = 0, y = 0, z = 0;
+  bool operator==(const VoxelKey&) const = default;
+};
+
+/// The voxel containing `p` (metres) for voxel size `voxel_m`.
+inline VoxelKey voxel_of(const Eigen::Vector3d& p, double voxel_m) {
+  return {static_cast<std::int32_t>(std::floor(p.x() / voxel_m)),
+          static_cast<std::int32_t>(std::floor(p.y() / voxel_m)),
+          static_cast<std::int32_t>(std::floor(p.z() / voxel_m))};
+}
+
+/// Amanatides–Woo traversal of the segment from `a` to `b` (metres) through a grid of voxel size
+/// `voxel_m`. Calls `visit(key, t_in, t_out)` for every voxel the segment passes through, in order
+/// along the segment, with the segment parameters t ∈ [0, 1] where it enters and leaves the voxel;
+/// stops early when `visit` returns false. Returns false if stopped early, true otherwise.
+///
+/// Exact: every voxel whose interior the segment crosses is visited. Where the segment passes
+/// exactly through an edge or a corner of the grid, the voxel it only touches there (t_in == t_out)
+/// is visited too, so the traversal is conservative, never missing a voxel.
+template <class Visit>
+bool traverse_voxels(const Eigen::Vector3d& a, const Eigen::Vector3d& b, double voxel_m,
+                     Visit&& visit) {
+  const Eigen::Vector3d d = b - a;
+  VoxelKey v = voxel_of(a, voxel_m);
+  const VoxelKey last = voxel_of(b, voxel_m);
+  std::array<std::int32_t, 3> cur{v.x, v.y, v.z};
+  const std::array<std::int32_t, 3> end{last.x, last.y, last.z};
+  std::array<int, 3> step{};
+  std::array<double, 3> t_max{};
+  std::array<double, 3> t_delta{};
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  for (int i = 0; i < 3; ++i) {
+    if (d[i] > 0) {
+      step[i] = 1;
+      t_max[i] = ((cur[i] + 1) * voxel_m - a[i]) / d[i];
+      t_delta[i] = voxel_m / d[i];
+    } else if (d[i] < 0) {
+      step[i] = -1;
+      t_max[i] = (cur[i] * voxel_m - a[i]) / d[i];
+      t_delta[i] = -voxel_m / d[i];
+    } else {
+      step[i] = 0;
+      t_max[i] = kInf;
+      t_delta[i] = kInf;
+    }
+  }
+  double t_in = 0.0;
+  // Bound the number of steps by the voxels between the end points, so rounding in t_max can never
+  // make the loop overshoot or run forever.
+  std::int64_t steps_left = std::abs(static_cast<std::int64_t>(end[0]) - cur[0]) +
+                            std::abs(static_cast<std::int64_t>(end[1]) - cur[1]) +
+                            std::abs(static_cast<std::int64_t>(end[2]) - cur[2]);
+  while (true) {
+    // Step along the axis whose boundary comes first, among the axes that have not yet reached
+    // the end voxel (so rounding at a near-tie can never step past the end).
+    int axis = -1;
+    for (int i = 0; i < 3; ++i) {
+      if (cur[i] != end[i] && (axis < 0 || t_max[i] < t_max[axis])) axis = i;
+    }
+    const double t_out = axis < 0 ? 1.0 : std::min(t_max[axis], 1.0);
+    if (!visit(VoxelKey{cur[0], cur[1], cur[2]}, t_in, t_out)) return false;
+    if (steps_left == 0) return true;
+    --steps_left;
+    if (axis < 0) return true;  // unreachable: steps_left > 0 means some axis is not at its end
+    cur[axis] += step[axis];
+    t_in = t_out;
+    t_max[axis] += t_delta[axis];
+  }
+}
+
+struct OccupancyOptions {
+  double voxel_size_m = 0.2;  // voxel edge, m (DESIGN §9)
+  /// Points with z below this (cloud frame, m) do not occupy (the ground rule); -inf keeps all.
+  double min_z_m = -std::numeric_limits<double>::infinity();
+};
+
+/// Which points of a cloud were used.
+struct OccupancyStats {
+  std::size_t points_in = 0;          // points given
+  std::size_t points_used = 0;        // points that occupy a voxel
+  std::size_t points_non_finite = 0;  // NaN/Inf coordinates: ignored
+  std::size_t points_ground = 0;      // below min_z_m: ignored
+  std::size_t occupied_voxels = 0;
+  std::size_t bricks = 0;
+};
+
+/// The set of voxels holding at least one (non-ground, finite) point of a cloud.
+class VoxelOccupancy {
+ public:
+  /// Throws ConfigError for a voxel size that is not finite and > 0 or a NaN min_z_m.
+  explicit VoxelOccupancy(const OccupancyOptions& options = {});
+
+  /// Replaces the contents with the occupancy of `xyzi` (N×4 float32 [x, y, z, i], metres).
+  /// Points with a non-finite coordinate are ignored and counted. Reuses memory across calls.
+  void build(std::span<const float> xyzi);
+
+  bool occupied(const VoxelKey& key) const;
+
+  /// Calls `f(const Eigen::Vector3f&)` for every point that makes `key` occupied (none for a free
+  /// voxel). Stops early when `f` returns false; returns false in that case.
+  template <class F>
+  bool for_each_point(const VoxelKey& key, F&& f) const {
+    const std::int64_t b = find_brick(brick_key(key));
+    if (b < 0) return true;
+    const std::uint16_t local = local_index(key);
+    for (std::uint32_t i = brick_begin_[b]; i < brick_begin_[b + 1]; ++i) {
+      if (sorted_local_[i] == local && !f(sorted_points_[i])) return false;
+    }
+    return true;
+  }
+
+  /// Amanatides–Woo traversal from `a` to `b` (metres) returning the first occupied voxel for
+  /// which `blocks(key)` is true, with the segment parameter where the segment enters it; only
+  /// voxels entered at t < `t_limit` count. Returns false when there is none.
+  template <class Blocks>
+  bool first_blocking(const Eigen::Vector3d& a, const Eigen::Vector3d& b, double t_limit,
+                      Blocks&& blocks, VoxelKey* hit = nullptr, double* t_hit = nullptr) const {
+    if (bricks_.empty()) return false;
+    std::uint64_t cached_key = ~std::uint64_t{0};
+    const std::uint64_t* mask = nullptr;
+    bool found = false;
+    traverse_voxels(a, b, options_.voxel_size_m, [&](const VoxelKey& k, double t_in, double) {
+      if (t_in >= t_limit) return false;
+      const std::uint64_t bk = brick_key(k);
+      if (bk != cached_key) {
+        cached_key = bk;
+        const std::int64_t idx = find_brick(bk);
+        mask = idx < 0 ? nullptr : bricks_[idx].data();
+      }
+      if (mask == nullptr) return true;
+      const std::uint16_t local = local_index(k);
+      if (((mask[local >> 6] >> (local & 63)) & 1u) == 0) return true;
+      if (!blocks(k)) return true;
+      found = true;
+      if (hit) *hit = k;
+      if (t_hit) *t_hit = t_in;
+      return false;
+    });
+    return found;
+  }
+
+  const OccupancyOptions& options() const { return options_; }
+  const OccupancyStats& stats() const { return stats_; }
+
+ private:
+  static constexpr int kBrickBits = 3;  // 8×8×8 voxels per brick
+  static constexpr std::int32_t kBrickMask = (1 << kBrickBits) - 1;
+
+  static std::uint64_t brick_key(const VoxelKey& k) {
+    // 21 bits per axis, offset to be non-negative: ±2^20 bricks of 8 voxels (±335 km at 0.2 m).
+    constexpr std::uint64_t kOffset = 1u << 20;
+    const auto bx = static_cast<std::uint64_t>((k.x >> kBrickBits) + kOffset) & 0x1FFFFF;
+    const auto by = static_cast<std::uint64_t>((k.y >> kBrickBits) + kOffset) & 0x1FFFFF;
+    const auto bz = static_cast<std::uint64_t>((k.z >> kBrickBits) + kOffset) & 0x1FFFFF;
+    return (bx << 42) | (by << 21) | bz;
+  }
+  static std::uint16_t local_index(const VoxelKey& k) {
+    return static_cast<std::uint16_t>(((k.x & kBrickMask) << 6) | ((k.y & kBrickMask) << 3) |
+                                      (k.z & kBrickMask));
+  }
+  static std::uint64_t hash(std::uint64_t x) {  // splitmix64 finaliser
+    x ^= x >> 30;
+    x *= 0xbf58476d1ce4e5b9ULL;
+    x ^= x >> 27;
+    x *= 0x94d049bb133111ebULL;
+    x ^= x >> 31;
+    return x;
+  }
+  /// Index of the brick, or -1.
+  std::int64_t find_brick(std::uint64_t key) const {
+    if (slots_.empty()) return -1;
+    const std::size_t mask = slots_.size() - 1;
+    for (std::size_t s = hash(key) & mask;; s = (s + 1) & mask) {
+      const Slot& slot = slots_[s];
+      if (slot.index < 0) return -1;
+      if (slot.key == key) return slot.index;
+    }
+  }
+  std::int64_t find_or_insert_brick(std::uint64_t key);
+  void grow();
+
+  struct Slot {
+    std::uint64_t key = 0;
+    std::int64_t index = -1;  // into bricks_; -1 = empty slot
+  };
+
+  OccupancyOptions options_;
+  OccupancyStats stats_;
+  std::vector<Slot> slots_;                            // hash table, power-of-two size
+  std::vector<std::array<std::uint64_t, 8>> bricks_;   // 512-bit occupancy mask per brick
+  std::vector<std::uint64_t> brick_keys_;              // key of each brick (for rehashing)
+  std::vector<std::uint32_t> brick_begin_;             // CSR offsets into sorted_*, size bricks+1
+  std::vector<Eigen::Vector3f> sorted_points_;         // used points, grouped by brick
+  std::vector<std::uint16_t> sorted_local_;            // their voxel index within the brick
+  std::vector<std::uint32_t> point_brick_;             // scratch: brick of each used point
+  std::vector<std::uint16_t> point_local_;             // scratch
+  std::vector<Eigen::Vector3f> point_xyz_;             // scratch
+};
+
+}  // namespace lde::labels

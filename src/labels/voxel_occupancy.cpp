@@ -1,0 +1,122 @@
+#include "lde/labels/voxel_occupancy.hpp"
+
+#include <string>
+
+#include "lde/core/error.hpp"
+
+namespace lde::labels {
+
+VoxelOccupancy::VoxelOccupancy(const OccupancyOptions& options) : options_(options) {
+  if (!(std::isfinite(options.voxel_size_m) && options.voxel_size_m > 0)) {
+    throw ConfigError("", "voxel_size_m",
+                      "must be finite and > 0, got " + std::to_string(options.voxel_size_m));
+  }
+  if (std::isnan(options.min_z_m)) throw ConfigError("", "min_z_m", "is NaN");
+}
+
+void VoxelOccupancy::grow() {
+  const std::size_t capacity = slots_.empty() ? 1024 : 2 * slots_.size();
+  slots_.assign(capacity, Slot{});
+  const std::size_t mask = capacity - 1;
+  for (std::size_t b = 0; b < brick_keys_.size(); ++b) {
+    std::size_t s = hash(brick_keys_[b]) & mask;
+    while (slots_[s].index >= 0) s = (s + 1) & mask;
+    slots_[s] = {brick_keys_[b], static_cast<std::int64_t>(b)};
+  }
+}
+
+std::int64_t VoxelOccupancy::find_or_insert_brick(std::uint64_t key) {
+  // Keep the load factor at most 1/2 so probe sequences stay short.
+  if (2 * (brick_keys_.size() + 1) > slots_.size()) grow();
+  const std::size_t mask = slots_.size() - 1;
+  std::size_t s = hash(key) & mask;
+  for (;; s = (s + 1) & mask) {
+    if (slots_[s].index < 0) break;
+    if (slots_[s].key == key) return slots_[s].index;
+  }
+  const auto index = static_cast<std::int64_t>(bricks_.size());
+  slots_[s] = {key, index};
+  bricks_.push_back({});
+  brick_keys_.push_back(key);
+  return index;
+}
+
+bool VoxelOccupancy::occupied(const VoxelKey& key) const {
+  const std::int64_t b = find_brick(brick_key(key));
+  if (b < 0) return false;
+  const std::uint16_t local = local_index(key);
+  return ((bricks_[b][local >> 6] >> (local & 63)) & 1u) != 0;
+}
+
+void VoxelOccupancy::build(std::span<const float> xyzi) {
+  if (xyzi.size() % 4 != 0) {
+    throw DataError("", "points", "cloud buffer of " + std::to_string(xyzi.size()) +
+                                      " floats is not N×4");
+  }
+  const std::size_t n = xyzi.size() / 4;
+  stats_ = {};
+  stats_.points_in = n;
+  std::fill(slots_.begin(), slots_.end(), Slot{});
+  bricks_.clear();
+  brick_keys_.clear();
+  point_brick_.clear();
+  point_local_.clear();
+  point_xyz_.clear();
+  point_brick_.reserve(n);
+  point_local_.reserve(n);
+  point_xyz_.reserve(n);
+
+  // LiDAR clouds come ordered by beam and azimuth: consecutive points mostly share a brick, so the
+  // last brick is cached and the hash table is touched far less than once per point.
+  std::uint64_t cached_key = ~std::uint64_t{0};
+  std::int64_t cached_index = -1;
+  for (std::size_t i = 0; i < n; ++i) {
+    const float x = xyzi[4 * i], y = xyzi[4 * i + 1], z = xyzi[4 * i + 2];
+    if (!(std::isfinite(x) && std::isfinite(y) && std::isfinite(z))) {
+      ++stats_.points_non_finite;
+      continue;
+    }
+    if (z < options_.min_z_m) {
+      ++stats_.points_ground;
+      continue;
+    }
+    // The same rounding as voxel_of, which the traversal uses (a multiply by 1/s could put a
+    // point on a boundary into the neighbouring voxel).
+    const VoxelKey k = voxel_of(Eigen::Vector3d(x, y, z), options_.voxel_size_m);
+    const std::uint64_t bk = brick_key(k);
+    if (bk != cached_key) {
+      cached_key = bk;
+      cached_index = find_or_insert_brick(bk);
+    }
+    const std::uint16_t local = local_index(k);
+    bricks_[cached_index][local >> 6] |= std::uint64_t{1} << (local & 63);
+    point_brick_.push_back(static_cast<std::uint32_t>(cached_index));
+    point_local_.push_back(local);
+    point_xyz_.emplace_back(x, y, z);
+  }
+  stats_.points_used = point_xyz_.size();
+  stats_.bricks = bricks_.size();
+
+  // Counting sort of the used points by brick (CSR), for for_each_point.
+  brick_begin_.assign(bricks_.size() + 1, 0);
+  for (const std::uint32_t b : point_brick_) ++brick_begin_[b + 1];
+  for (std::size_t b = 0; b < bricks_.size(); ++b) brick_begin_[b + 1] += brick_begin_[b];
+  sorted_points_.resize(point_xyz_.size());
+  sorted_local_.resize(point_xyz_.size());
+  std::vector<std::uint32_t>& fill = point_brick_;  // reused as the write cursor per point
+  {
+    std::vector<std::uint32_t> cursor(brick_begin_.begin(), brick_begin_.end() - 1);
+    for (std::size_t i = 0; i < point_xyz_.size(); ++i) {
+      const std::uint32_t dst = cursor[fill[i]]++;
+      sorted_points_[dst] = point_xyz_[i];
+      sorted_local_[dst] = point_local_[i];
+    }
+  }
+  std::size_t voxels = 0;
+  for (const auto& mask : bricks_) {
+    for (const std::uint64_t word : mask) voxels += static_cast<std::size_t>(__builtin_popcountll(word));
+  }
+  stats_.occupied_voxels = voxels;
+}
+
+}  // namespace lde::labels
