@@ -15,6 +15,7 @@ packages=(
   libspdlog-dev libfmt-dev
   libcairo2-dev           # BEV pictures and plots (viz)
   liblzf-dev              # PCD binary_compressed (LZF)
+  zlib1g-dev              # CRC-32 of the feature packets (comm)
   libgtest-dev libgmock-dev libbenchmark-dev
 )
 
