@@ -14,6 +14,7 @@
 
 #include "lde/core/error.hpp"
 #include "lde/io/native.hpp"
+#include "lde/sim/sim_dataset.hpp"
 
 namespace lde::data {
 
@@ -60,9 +61,9 @@ std::unique_ptr<core::Dataset> open_dataset(const std::string& spec, const OpenO
   if (spec.empty()) throw UsageError("--data is empty; " + accepted_list());
 
   if (spec.starts_with(kSimPrefix)) {
-    // Simulator: parse PRESET[:SEED] and return the SimDataset HERE (lde_sim is already a link
-    // dependency of this module, LDE_DEPS_data).
-    throw UsageError("'" + spec + "': the simulator is not available in this build yet; " + accepted_list());
+    // Simulator at the preset's default size (sim::default_options); parse_sim_spec throws
+    // UsageError for an unknown preset or a malformed seed.
+    return std::make_unique<sim::SimDataset>(sim::parse_sim_spec(spec));
   }
 
   const fs::path dir(spec);
