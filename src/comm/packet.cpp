@@ -221,7 +221,9 @@ FeaturePacket decode_features(std::span<const std::uint8_t> bytes, const std::st
 
   out.values.resize(values);
   const std::uint8_t* q = p + index_end;
-  if (h.dtype == FeatureDtype::fp32) {
+  if (values == 0) {
+    // nothing to copy (memcpy from an empty vector's null pointer is undefined)
+  } else if (h.dtype == FeatureDtype::fp32) {
     std::memcpy(out.values.data(), q, values * 4);
   } else {
     for (std::size_t k = 0; k < values; ++k) out.values[k] = half_bits_to_float(get<std::uint16_t>(q + 2 * k));

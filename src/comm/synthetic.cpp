@@ -85,8 +85,10 @@ SyntheticScene make_synthetic_scene(const SyntheticOptions& o, std::uint64_t see
   s.channels = o.channels;
   s.frame_key = rng.next();
   const int H = o.grid_h, W = o.grid_w;
-  const double area = static_cast<double>(H) * W / (256.0 * 256.0);
-  const double sigma = o.blob_sigma_m / o.res_m;
+  const double area = static_cast<double>(H) * W * o.res_m * o.res_m / (102.4 * 102.4);
+  // At least 0.6 grids: on coarse grids a detector's confidence peak still fills its grid (a
+  // narrower blob sampled at grid centres would lose most of its peak).
+  const double sigma = std::max(o.blob_sigma_m / o.res_m, 0.6);
 
   // Agent positions in grid coordinates (row, col); agent 0 is the learner at the centre.
   struct Pos {

@@ -7,11 +7,13 @@
 // Model (all draws from SplitMix64 on `seed`, deterministic on every platform):
 // - The learner sits at the grid centre; CAV k at a uniform position in the BEV range with
 //   distance to the learner in [min_cav_distance_m, max_cav_distance_m].
-// - Objects: Poisson(objects_mean · H·W / 256²) positions uniform in the grid.
+// - Objects: Poisson(objects_mean · A / (102.4 m)²) positions uniform in the grid, A = H·W·res²
+//   the area the grid covers (densities are per the paper's 256×256 map at 0.4 m).
 // - Agent a sees object o with probability exp(−d_ao / visibility_range_m) · (1 − occlusion_prob);
 //   seen: peak ~ U(0.6, 0.95), else U(0, 0.25). Agents only have utility within sensor_range_m.
-// - Clutter: per agent Poisson(clutter_mean · H·W / 256²) false blobs, peak ~ U(0.05, 0.4).
-// - D_a = max over blobs of peak · exp(−r² / 2σ²), σ = blob_sigma_m / res_m, zero below 0.01.
+// - Clutter: per agent Poisson(clutter_mean · A / (102.4 m)²) false blobs, peak ~ U(0.05, 0.4).
+// - D_a = max over blobs of peak · exp(−r² / 2σ²), σ = max(blob_sigma_m / res_m, 0.6) grids,
+//   zero below 0.01.
 // - Rates: eq. (3) with the CAV's distance and Rayleigh fading keyed by (seed, agent).
 
 #include <cstdint>
@@ -28,8 +30,8 @@ struct SyntheticOptions {
   int cavs = 5;
   int channels = 64;                   // C of the features on the wire
   bool features = false;               // also draw C×H×W features ~ N(0, 1)
-  double objects_mean = 40.0;          // objects per 256² grids
-  double clutter_mean = 8.0;           // false blobs per agent per 256² grids
+  double objects_mean = 40.0;          // objects per (102.4 m)² (v2xsim: dense urban traffic)
+  double clutter_mean = 8.0;           // false blobs per agent per (102.4 m)²
   double blob_sigma_m = 1.0;           // σ of an object's blob, metres (≈ a car's half width)
   double visibility_range_m = 40.0;    // e-folding distance of the detection probability
   double occlusion_prob = 0.3;         // chance an object is hidden from an agent
