@@ -1,5 +1,7 @@
 #include "lde/labels/voxel_occupancy.hpp"
 
+#include <algorithm>
+#include <limits>
 #include <string>
 
 #include "lde/core/error.hpp"
@@ -89,7 +91,10 @@ void VoxelOccupancy::build(std::span<const float> xyzi) {
       cached_index = find_or_insert_brick(bk);
     }
     const std::uint16_t local = local_index(k);
-    bricks_[cached_index][local >> 6] |= std::uint64_t{1} << (local & 63);
+    std::uint64_t& word = bricks_[cached_index][local >> 6];
+    const std::uint64_t bit = std::uint64_t{1} << (local & 63);
+    stats_.occupied_voxels += (word & bit) == 0;
+    word |= bit;
     point_brick_.push_back(static_cast<std::uint32_t>(cached_index));
     point_local_.push_back(local);
     point_xyz_.emplace_back(x, y, z);
@@ -103,20 +108,46 @@ void VoxelOccupancy::build(std::span<const float> xyzi) {
   for (std::size_t b = 0; b < bricks_.size(); ++b) brick_begin_[b + 1] += brick_begin_[b];
   sorted_points_.resize(point_xyz_.size());
   sorted_local_.resize(point_xyz_.size());
-  std::vector<std::uint32_t>& fill = point_brick_;  // reused as the write cursor per point
-  {
-    std::vector<std::uint32_t> cursor(brick_begin_.begin(), brick_begin_.end() - 1);
-    for (std::size_t i = 0; i < point_xyz_.size(); ++i) {
-      const std::uint32_t dst = cursor[fill[i]]++;
-      sorted_points_[dst] = point_xyz_[i];
-      sorted_local_[dst] = point_local_[i];
+  cursor_.assign(brick_begin_.begin(), brick_begin_.end() - 1);
+  for (std::size_t i = 0; i < point_xyz_.size(); ++i) {
+    const std::uint32_t dst = cursor_[point_brick_[i]]++;
+    sorted_points_[dst] = point_xyz_[i];
+    sorted_local_[dst] = point_local_[i];
+  }
+
+  // The dense brick-existence bitmap over the extent of the bricks.
+  brick_dim_ = {0, 0, 0};
+  brick_bits_.clear();
+  bitmap_ = false;
+  if (!bricks_.empty()) {
+    std::array<std::int64_t, 3> hi{};
+    brick_lo_.fill(std::numeric_limits<std::int64_t>::max());
+    hi.fill(std::numeric_limits<std::int64_t>::min());
+    for (const std::uint64_t key : brick_keys_) {
+      const auto c = unpack_brick(key);
+      for (int i = 0; i < 3; ++i) {
+        brick_lo_[i] = std::min(brick_lo_[i], c[i]);
+        hi[i] = std::max(hi[i], c[i]);
+      }
+    }
+    for (int i = 0; i < 3; ++i) brick_dim_[i] = hi[i] - brick_lo_[i] + 1;
+    // A stray far point would make the map huge: above 2^26 bricks (8 MiB) go without it
+    // (computed in double: the product of three 21-bit extents can overflow 64 bits).
+    const double cells = static_cast<double>(brick_dim_[0]) * static_cast<double>(brick_dim_[1]) *
+                         static_cast<double>(brick_dim_[2]);
+    bitmap_ = cells <= static_cast<double>(std::int64_t{1} << 26);
+  }
+  if (bitmap_) {
+    const std::int64_t cells = brick_dim_[0] * brick_dim_[1] * brick_dim_[2];
+    brick_bits_.assign(static_cast<std::size_t>((cells + 63) / 64), 0);
+    for (const std::uint64_t key : brick_keys_) {
+      const auto c = unpack_brick(key);
+      const std::int64_t bit =
+          ((c[2] - brick_lo_[2]) * brick_dim_[1] + (c[1] - brick_lo_[1])) * brick_dim_[0] +
+          (c[0] - brick_lo_[0]);
+      brick_bits_[bit >> 6] |= std::uint64_t{1} << (bit & 63);
     }
   }
-  std::size_t voxels = 0;
-  for (const auto& mask : bricks_) {
-    for (const std::uint64_t word : mask) voxels += static_cast<std::size_t>(__builtin_popcountll(word));
-  }
-  stats_.occupied_voxels = voxels;
 }
 
 }  // namespace lde::labels

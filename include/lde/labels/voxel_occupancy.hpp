@@ -5,11 +5,14 @@
 //
 // Storage: occupied voxels are grouped in bricks of 8×8×8 voxels (a 512-bit mask each) kept in an
 // open-addressing hash table keyed by the brick coordinates, so memory is proportional to the
-// occupied space, not to the scene extent. The points of every brick are kept (sorted by brick), so
+// occupied space, not to the scene extent (plus a dense one-bit-per-brick map over the points' extent
+// that lets a traversal skip empty bricks without hashing). The points of every brick are kept
+// (sorted by brick), so
 // a caller can ask which points make a voxel occupied (the filter's "the target's own points do not
 // occupy" rule) without rebuilding the occupancy per target.
 
 #include <Eigen/Core>
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstddef>
@@ -141,25 +144,62 @@ class VoxelOccupancy {
   bool first_blocking(const Eigen::Vector3d& a, const Eigen::Vector3d& b, double t_limit,
                       Blocks&& blocks, VoxelKey* hit = nullptr, double* t_hit = nullptr) const {
     if (bricks_.empty()) return false;
-    std::uint64_t cached_key = ~std::uint64_t{0};
-    const std::uint64_t* mask = nullptr;
+    const double s = options_.voxel_size_m;
+    const Eigen::Vector3d d = b - a;
     bool found = false;
-    traverse_voxels(a, b, options_.voxel_size_m, [&](const VoxelKey& k, double t_in, double) {
-      if (t_in >= t_limit) return false;
-      const std::uint64_t bk = brick_key(k);
-      if (bk != cached_key) {
-        cached_key = bk;
-        const std::int64_t idx = find_brick(bk);
-        mask = idx < 0 ? nullptr : bricks_[idx].data();
+    // Two levels: the outer traversal walks bricks (8×8×8 voxels) and skips the empty ones; inside
+    // an occupied brick the same Amanatides–Woo walk runs over its voxels, with the voxel
+    // boundaries of the one global grid (so the voxels visited are exactly those of a voxel-level
+    // traversal of the whole segment).
+    traverse_voxels(a, b, s * (1 << kBrickBits), [&](const VoxelKey& bk, double tb_in, double tb_out) {
+      if (tb_in >= t_limit) return false;
+      if (!brick_may_exist(bk.x, bk.y, bk.z)) return true;
+      const std::int64_t idx = find_brick(pack_brick(bk.x, bk.y, bk.z));
+      if (idx < 0) return true;
+      const std::uint64_t* mask = bricks_[idx].data();
+      const std::array<std::int32_t, 3> lo{bk.x << kBrickBits, bk.y << kBrickBits,
+                                           bk.z << kBrickBits};
+      const VoxelKey v0 = voxel_of(a + tb_in * d, s);
+      std::array<std::int32_t, 3> c{v0.x, v0.y, v0.z};
+      std::array<int, 3> step{};
+      std::array<double, 3> t_max{}, t_delta{};
+      for (int i = 0; i < 3; ++i) {
+        c[i] = std::clamp(c[i], lo[i], lo[i] + kBrickMask);  // the entry point lies on a face
+        if (d[i] > 0) {
+          step[i] = 1;
+          t_max[i] = ((c[i] + 1) * s - a[i]) / d[i];
+          t_delta[i] = s / d[i];
+        } else if (d[i] < 0) {
+          step[i] = -1;
+          t_max[i] = (c[i] * s - a[i]) / d[i];
+          t_delta[i] = -s / d[i];
+        } else {
+          t_max[i] = std::numeric_limits<double>::infinity();
+          t_delta[i] = t_max[i];
+        }
       }
-      if (mask == nullptr) return true;
-      const std::uint16_t local = local_index(k);
-      if (((mask[local >> 6] >> (local & 63)) & 1u) == 0) return true;
-      if (!blocks(k)) return true;
-      found = true;
-      if (hit) *hit = k;
-      if (t_hit) *t_hit = t_in;
-      return false;
+      double t_in = tb_in;
+      while (true) {
+        const std::uint16_t local = static_cast<std::uint16_t>(
+            ((c[0] & kBrickMask) << 6) | ((c[1] & kBrickMask) << 3) | (c[2] & kBrickMask));
+        if ((mask[local >> 6] >> (local & 63)) & 1u) {
+          const VoxelKey k{c[0], c[1], c[2]};
+          if (blocks(k)) {
+            found = true;
+            if (hit) *hit = k;
+            if (t_hit) *t_hit = t_in;
+            return false;
+          }
+        }
+        int axis = t_max[1] < t_max[0] ? 1 : 0;
+        if (t_max[2] < t_max[axis]) axis = 2;
+        const double t_next = t_max[axis];
+        if (t_next >= tb_out || t_next >= t_limit) return tb_out < t_limit;
+        c[axis] += step[axis];
+        if (c[axis] < lo[axis] || c[axis] > lo[axis] + kBrickMask) return true;
+        t_in = t_next;
+        t_max[axis] += t_delta[axis];
+      }
     });
     return found;
   }
@@ -171,13 +211,23 @@ class VoxelOccupancy {
   static constexpr int kBrickBits = 3;  // 8×8×8 voxels per brick
   static constexpr std::int32_t kBrickMask = (1 << kBrickBits) - 1;
 
+  /// Brick coordinates packed into a key: 21 bits per axis, offset to be non-negative (±2^20
+  /// bricks of 8 voxels, ±335 km at 0.2 m).
+  static std::uint64_t pack_brick(std::int32_t bx, std::int32_t by, std::int32_t bz) {
+    constexpr std::int64_t kOffset = std::int64_t{1} << 20;
+    const auto ux = static_cast<std::uint64_t>(bx + kOffset) & 0x1FFFFF;
+    const auto uy = static_cast<std::uint64_t>(by + kOffset) & 0x1FFFFF;
+    const auto uz = static_cast<std::uint64_t>(bz + kOffset) & 0x1FFFFF;
+    return (ux << 42) | (uy << 21) | uz;
+  }
+  static std::array<std::int64_t, 3> unpack_brick(std::uint64_t key) {
+    constexpr std::int64_t kOffset = std::int64_t{1} << 20;
+    return {static_cast<std::int64_t>((key >> 42) & 0x1FFFFF) - kOffset,
+            static_cast<std::int64_t>((key >> 21) & 0x1FFFFF) - kOffset,
+            static_cast<std::int64_t>(key & 0x1FFFFF) - kOffset};
+  }
   static std::uint64_t brick_key(const VoxelKey& k) {
-    // 21 bits per axis, offset to be non-negative: ±2^20 bricks of 8 voxels (±335 km at 0.2 m).
-    constexpr std::uint64_t kOffset = 1u << 20;
-    const auto bx = static_cast<std::uint64_t>((k.x >> kBrickBits) + kOffset) & 0x1FFFFF;
-    const auto by = static_cast<std::uint64_t>((k.y >> kBrickBits) + kOffset) & 0x1FFFFF;
-    const auto bz = static_cast<std::uint64_t>((k.z >> kBrickBits) + kOffset) & 0x1FFFFF;
-    return (bx << 42) | (by << 21) | bz;
+    return pack_brick(k.x >> kBrickBits, k.y >> kBrickBits, k.z >> kBrickBits);
   }
   static std::uint16_t local_index(const VoxelKey& k) {
     return static_cast<std::uint16_t>(((k.x & kBrickMask) << 6) | ((k.y & kBrickMask) << 3) |
@@ -201,6 +251,20 @@ class VoxelOccupancy {
       if (slot.key == key) return slot.index;
     }
   }
+  /// False when brick (bx, by, bz) certainly holds no point (outside the points' extent or not
+  /// marked in the dense existence bitmap); a cheap test before the hash lookup.
+  bool brick_may_exist(std::int32_t bx, std::int32_t by, std::int32_t bz) const {
+    if (!bitmap_) return true;
+    const std::int64_t ix = static_cast<std::int64_t>(bx) - brick_lo_[0];
+    const std::int64_t iy = static_cast<std::int64_t>(by) - brick_lo_[1];
+    const std::int64_t iz = static_cast<std::int64_t>(bz) - brick_lo_[2];
+    if (ix < 0 || iy < 0 || iz < 0 || ix >= brick_dim_[0] || iy >= brick_dim_[1] ||
+        iz >= brick_dim_[2]) {
+      return false;
+    }
+    const std::int64_t bit = (iz * brick_dim_[1] + iy) * brick_dim_[0] + ix;
+    return (brick_bits_[bit >> 6] >> (bit & 63)) & 1u;
+  }
   std::int64_t find_or_insert_brick(std::uint64_t key);
   void grow();
 
@@ -217,9 +281,14 @@ class VoxelOccupancy {
   std::vector<std::uint32_t> brick_begin_;             // CSR offsets into sorted_*, size bricks+1
   std::vector<Eigen::Vector3f> sorted_points_;         // used points, grouped by brick
   std::vector<std::uint16_t> sorted_local_;            // their voxel index within the brick
+  std::array<std::int64_t, 3> brick_lo_{};             // extent of the bricks (brick coordinates)
+  std::array<std::int64_t, 3> brick_dim_{};            // 0 when empty
+  std::vector<std::uint64_t> brick_bits_;              // dense existence bitmap over that extent
+  bool bitmap_ = false;                                // false: too large an extent, not built
   std::vector<std::uint32_t> point_brick_;             // scratch: brick of each used point
-  std::vector<std::uint16_t> point_local_;             // scratch
+  std::vector<std::uint16_t> point_local_;             // scratch: its voxel within the brick
   std::vector<Eigen::Vector3f> point_xyz_;             // scratch
+  std::vector<std::uint32_t> cursor_;                  // scratch
 };
 
 }  // namespace lde::labels
