@@ -1,0 +1,154 @@
+// lde eval: AP at BEV IoU 0.3/0.5/0.7, recall/precision, per distance band (docs/evaluation.md),
+// of predictions (--pred, or --model run on --data) against ground truth (--gt, or --data with
+// the visibility rule of DESIGN §11).
+#include <CLI/CLI.hpp>
+#include <cstdio>
+#include <optional>
+
+#include "command.hpp"
+#include "eval_inputs.hpp"
+#include "lde/core/error.hpp"
+#include "lde/data/open.hpp"
+#include "lde/eval/report.hpp"
+#include "lde/io/atomic_file.hpp"
+#include "lde/io/detections.hpp"
+#include "predict_hook.hpp"
+
+namespace {
+
+struct EvalArgs {
+  std::string pred;
+  std::string model;
+  std::string gt;
+  std::string data;
+  std::string format;
+  std::string split = "test";
+  int min_points = 1;  // DESIGN §11
+  std::string visible_to = "learner";
+  bool per_frame_sort = false;  // DESIGN §11: global sort by default
+  std::optional<double> score_threshold;
+  std::string json_out;
+};
+
+using nlohmann::json;
+using nlohmann::ordered_json;
+
+int run(const EvalArgs& a) {
+  if (a.pred.empty() == a.model.empty()) throw lde::UsageError("give exactly one of --pred P.json and --model MODEL");
+  if (a.gt.empty() == a.data.empty()) throw lde::UsageError("give exactly one of --gt G.json and --data DIR");
+  if (!a.model.empty() && a.data.empty()) throw lde::UsageError("--model needs --data (the frames to run it on)");
+  if (!a.model.empty() && !lde::cli::model_predictor()) {
+    throw lde::UsageError("--model: this lde was built without LibTorch (LDE_WITH_TORCH=OFF); "
+                          "run the detector elsewhere and pass --pred");
+  }
+
+  // Ground truth.
+  lde::io::DetectionSet gt;
+  std::string gt_source;
+  std::optional<lde::core::BevRange> range;
+  std::unique_ptr<lde::core::Dataset> dataset;
+  std::vector<std::size_t> indices;
+  ordered_json gt_protocol;
+  if (!a.gt.empty()) {
+    gt_source = a.gt;
+    gt = lde::io::read_detections(a.gt);
+    range = lde::cli::recorded_range(gt, a.gt);
+    gt_protocol["source"] = a.gt;
+    if (gt.extra.contains("ground_truth")) {
+      for (const auto& [k, v] : gt.extra["ground_truth"].items()) gt_protocol[k] = v;
+    } else {
+      gt_protocol["rule"] = "as given in the file";
+    }
+  } else {
+    lde::data::OpenOptions open;
+    open.format = a.format;
+    dataset = lde::data::open_dataset(a.data, open);
+    lde::eval::GroundTruthOptions opt;
+    opt.min_points = a.min_points;
+    opt.visible_to = lde::eval::visible_to_from_string(a.visible_to);
+    opt.range = dataset->info().bev_range;
+    range = opt.range;
+    indices = dataset->split(a.split);
+    gt_source = a.data + " (split " + a.split + ")";
+    gt = lde::cli::ground_truth_set(*dataset, indices, opt, {{"data", a.data}, {"split", a.split}});
+    gt_protocol["source"] = a.data;
+    for (const auto& [k, v] : gt.extra["ground_truth"].items()) gt_protocol[k] = v;
+  }
+
+  // Predictions.
+  lde::io::DetectionSet pred;
+  std::string pred_source;
+  if (!a.pred.empty()) {
+    pred_source = a.pred;
+    pred = lde::io::read_detections(a.pred);
+  } else {
+    pred_source = "model " + a.model;
+    pred = lde::cli::model_predictor()({a.model, dataset.get(), a.data, a.split, indices});
+  }
+
+  lde::cli::PairingOptions pairing;
+  pairing.range = range;
+  lde::cli::PairingStats stats;
+  const auto frames = lde::cli::pair_frames(pred, pred_source, gt, gt_source, pairing, stats);
+
+  lde::eval::EvalOptions opt;
+  opt.per_frame_sort = a.per_frame_sort;
+  opt.score_threshold = a.score_threshold;
+  const lde::eval::EvalResult result = lde::eval::evaluate(frames, opt);
+
+  std::fputs(lde::eval::format_table(result).c_str(), stdout);
+  std::printf("ground truth: %s; predictions: %s\n", gt_source.c_str(), pred_source.c_str());
+  if (stats.frames_without_predictions || stats.dropped_out_of_range || stats.ignored_other_class) {
+    std::printf("%zu GT frames without a prediction entry (no detections); %zu predictions outside the "
+                "BEV range dropped; %zu boxes of another class ignored\n",
+                stats.frames_without_predictions, stats.dropped_out_of_range, stats.ignored_other_class);
+  }
+
+  if (!a.json_out.empty()) {
+    ordered_json protocol;
+    protocol["class"] = pairing.cls;
+    protocol["ground_truth"] = gt_protocol;
+    protocol["bev_range"] = range ? ordered_json(lde::cli::range_to_json(*range)) : ordered_json(nullptr);
+    protocol["predictions_outside_range"] = range ? "dropped (centre outside bev_range)" : "kept (no range known)";
+    ordered_json j = lde::eval::to_json(result, protocol);
+    j["inputs"] = {{"pred", pred_source},
+                   {"gt", gt_source},
+                   {"frames_without_predictions", stats.frames_without_predictions},
+                   {"dropped_out_of_range", stats.dropped_out_of_range},
+                   {"ignored_other_class", stats.ignored_other_class}};
+    lde::io::write_file_atomic(a.json_out, j.dump(1) + "\n");
+  }
+  return 0;
+}
+
+lde::cli::Register reg{
+    "eval", "AP@0.3/0.5/0.7, recall/precision and distance bands of predictions against ground truth",
+    [](CLI::App& app) {
+      auto a = std::make_shared<EvalArgs>();
+      auto* pred = app.add_option("--pred", a->pred, "Predictions: detections JSON (with scores)");
+      auto* model = app.add_option("--model", a->model, "Run this detector on --data instead of reading --pred");
+      pred->excludes(model);
+      auto* gt = app.add_option("--gt", a->gt, "Ground truth: detections JSON (e.g. from lde gt)");
+      auto* data = app.add_option("--data", a->data, "Take the ground truth from this dataset (dir or sim:PRESET[:SEED])");
+      gt->excludes(data);
+      auto* fmt = app.add_option("--format", a->format, "Force a dataset reader for --data");
+      auto* split = app.add_option("--split", a->split, "Split of --data: train (= adaptation), val, test, all")
+                        ->capture_default_str();
+      auto* k = app.add_option("--min-points", a->min_points,
+                               "With --data: an object counts with >= K LiDAR points (0: all in range)")
+                    ->capture_default_str()
+                    ->check(CLI::NonNegativeNumber);
+      auto* vis = app.add_option("--visible-to", a->visible_to,
+                                 "With --data: points counted in the learner's scan or in any agent's (OpenCOOD)")
+                      ->capture_default_str()
+                      ->check(CLI::IsMember({"learner", "any"}));
+      for (auto* o : {fmt, split, k, vis}) o->excludes(gt);
+      app.add_flag("--per-frame-sort", a->per_frame_sort,
+                   "Rank detections frame by frame as OpenCOOD's original eval_utils (default: global sort)");
+      app.add_option("--score-threshold", a->score_threshold,
+                     "Recall/precision count only detections with score >= this (default: all; AP uses all)");
+      app.add_option("--json", a->json_out, "Also write the figures as JSON");
+      return [a] { return run(*a); };
+    }};
+
+}  // namespace

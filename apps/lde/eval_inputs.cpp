@@ -1,0 +1,115 @@
+#include "eval_inputs.hpp"
+
+#include <fmt/format.h>
+
+#include <cmath>
+#include <map>
+
+#include "lde/core/error.hpp"
+#include "lde/core/log.hpp"
+
+namespace lde::cli {
+
+nlohmann::json range_to_json(const core::BevRange& r) {
+  return {{"x_min", r.x_min}, {"x_max", r.x_max}, {"y_min", r.y_min}, {"y_max", r.y_max}};
+}
+
+io::DetectionSet ground_truth_set(const core::Dataset& dataset, const std::vector<std::size_t>& indices,
+                                  const eval::GroundTruthOptions& options, const nlohmann::json& provenance) {
+  io::DetectionSet set;
+  for (std::size_t i : indices) {
+    const core::Frame frame = dataset.frame(i);
+    io::FrameDetections fd;
+    fd.sequence = frame.sequence;
+    fd.index = frame.index;
+    for (const auto& g : eval::learner_ground_truth_objects(frame, options)) {
+      io::Detection d;
+      d.box = g.box;
+      d.cls = std::string(core::to_string(g.cls));
+      d.extra = {{"id", g.object_id}, {"type", g.type}, {"learner_points", g.learner_points},
+                 {"max_points", g.max_points}};
+      fd.boxes.push_back(std::move(d));
+    }
+    set.frames.push_back(std::move(fd));
+  }
+  nlohmann::json rule = provenance;
+  rule["min_points"] = options.min_points;
+  rule["visible_to"] = std::string(eval::to_string(options.visible_to));
+  rule["vehicles_only"] = options.vehicles_only;
+  set.extra["ground_truth"] = rule;
+  set.extra["bev_range"] = range_to_json(options.range);
+  return set;
+}
+
+std::optional<core::BevRange> recorded_range(const io::DetectionSet& gt, const std::string& source) {
+  if (!gt.extra.contains("bev_range")) return std::nullopt;
+  const auto& j = gt.extra["bev_range"];
+  core::BevRange r;
+  const char* keys[] = {"x_min", "x_max", "y_min", "y_max"};
+  double* dst[] = {&r.x_min, &r.x_max, &r.y_min, &r.y_max};
+  for (int k = 0; k < 4; ++k) {
+    if (!j.is_object() || !j.contains(keys[k]) || !j[keys[k]].is_number()) {
+      throw DataError(source, std::string("bev_range.") + keys[k], "missing or not a number");
+    }
+    *dst[k] = j[keys[k]].get<double>();
+  }
+  if (!(r.x_min < r.x_max) || !(r.y_min < r.y_max)) throw DataError(source, "bev_range", "empty range");
+  return r;
+}
+
+std::vector<eval::EvalFrame> pair_frames(const io::DetectionSet& pred, const std::string& pred_source,
+                                         const io::DetectionSet& gt, const std::string& gt_source,
+                                         const PairingOptions& options, PairingStats& stats) {
+  std::map<std::pair<std::string, int>, std::size_t> gt_pos;
+  for (std::size_t i = 0; i < gt.frames.size(); ++i) gt_pos[{gt.frames[i].sequence, gt.frames[i].index}] = i;
+
+  std::vector<eval::EvalFrame> frames(gt.frames.size());
+  std::vector<char> has_pred(gt.frames.size(), 0);
+  for (std::size_t i = 0; i < pred.frames.size(); ++i) {
+    const auto& pf = pred.frames[i];
+    auto it = gt_pos.find({pf.sequence, pf.index});
+    if (it == gt_pos.end()) {
+      throw DataError(pred_source, fmt::format("frames[{}]", i),
+                      fmt::format("frame ({}, {}) is not in the ground truth {}", pf.sequence, pf.index, gt_source));
+    }
+    has_pred[it->second] = 1;
+    eval::EvalFrame& ef = frames[it->second];
+    for (std::size_t k = 0; k < pf.boxes.size(); ++k) {
+      const auto& d = pf.boxes[k];
+      if (!d.score) {
+        throw DataError(pred_source, fmt::format("frames[{}].boxes[{}].score", i, k),
+                        "predictions need a score to be ranked for AP");
+      }
+      if (d.cls != options.cls) {
+        ++stats.ignored_other_class;
+        continue;
+      }
+      if (options.range && !options.range->contains(d.box.x, d.box.y)) {
+        ++stats.dropped_out_of_range;
+        continue;
+      }
+      ef.detections.push_back(d.box);
+      ef.scores.push_back(*d.score);
+    }
+  }
+  for (std::size_t i = 0; i < gt.frames.size(); ++i) {
+    if (!has_pred[i]) ++stats.frames_without_predictions;
+    for (const auto& d : gt.frames[i].boxes) {
+      if (d.cls != options.cls) {
+        ++stats.ignored_other_class;
+        continue;
+      }
+      frames[i].gt.push_back(d.box);
+    }
+  }
+  if (stats.frames_without_predictions > 0) {
+    log().info("{} of {} ground-truth frames have no entry in {}: evaluated as frames without detections",
+               stats.frames_without_predictions, gt.frames.size(), pred_source);
+  }
+  if (stats.ignored_other_class > 0) {
+    log().warn("{} boxes of a class other than '{}' were ignored", stats.ignored_other_class, options.cls);
+  }
+  return frames;
+}
+
+}  // namespace lde::cli
