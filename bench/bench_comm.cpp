@@ -59,6 +59,37 @@ void BM_SelectGreedyPaperBudget(benchmark::State& state) {
 }
 BENCHMARK(BM_SelectGreedyPaperBudget)->Unit(benchmark::kMillisecond);
 
+// Worst case, not realistic: every grid of every CAV has a positive gap (uniform noise), so all
+// 5 × 4096 (CAV, cell) pairs are candidates.
+void BM_SelectGreedyDense(benchmark::State& state) {
+  static const auto maps = [] {
+    std::vector<std::vector<float>> m(6, std::vector<float>(256 * 256));
+    std::uint64_t x = 12345;
+    for (auto& v : m)
+      for (auto& f : v) {
+        x = x * 6364136223846793005ULL + 1442695040888963407ULL;
+        f = static_cast<float>(x >> 40) / static_cast<float>(1 << 24);
+      }
+    for (auto& f : m[0]) f *= 0.1f;  // the learner is unsure everywhere
+    return m;
+  }();
+  lc::SharingInputs in;
+  in.grid_h = in.grid_w = 256;
+  in.channels = 64;
+  in.ego_utility = maps[0];
+  for (int k = 1; k <= 5; ++k) in.cavs.push_back({k, 5e8 + 1e8 * k, maps[k], {}});
+  lc::SharingOptions o;
+  std::size_t cells = 0;
+  for (auto _ : state) {
+    auto r = lc::select_features(in, o);
+    cells = r.cells_sent;
+    benchmark::DoNotOptimize(r);
+  }
+  state.SetItemsProcessed(state.iterations());
+  state.counters["cells_sent"] = static_cast<double>(cells);
+}
+BENCHMARK(BM_SelectGreedyDense)->Unit(benchmark::kMillisecond);
+
 // One CAV's packet with half of the 4096 cells, C = 64: 8.4 MB of fp32 features.
 std::vector<std::uint32_t> half_cells() {
   std::vector<std::uint32_t> c;

@@ -137,10 +137,21 @@ std::vector<std::uint8_t> encode_features(const PacketHeader& h, std::span<const
     for (int ch = 0; ch < h.channels; ++ch) {
       for (int j = b.row0; j < b.row1; ++j) {
         const float* src = features.data() + ch * hw + j * W + b.col0;
-        for (std::size_t k = 0; k < run; ++k) {
-          if (!std::isfinite(src[k]))
-            fail("features", fmt::format("non-finite value {} at channel {} row {} col {}", src[k],
-                                         ch, j, b.col0 + k));
+        // Branch-free range check (fp32: finite; fp16: |x| < 65520, which rounds to ≤ 65504);
+        // the culprit is looked for only when it fails.
+        const float limit = h.dtype == FeatureDtype::fp32 ? std::numeric_limits<float>::max() : 65520.0f;
+        bool ok = true;
+        for (std::size_t k = 0; k < run; ++k)
+          ok &= h.dtype == FeatureDtype::fp32 ? std::fabs(src[k]) <= limit : std::fabs(src[k]) < limit;
+        if (!ok) {
+          for (std::size_t k = 0; k < run; ++k) {
+            if (!std::isfinite(src[k]))
+              fail("features", fmt::format("non-finite value {} at channel {} row {} col {}", src[k],
+                                           ch, j, b.col0 + k));
+            if (!(std::fabs(src[k]) < limit))
+              fail("features", fmt::format("value {} at channel {} row {} col {} exceeds the fp16 "
+                                           "range (±{})", src[k], ch, j, b.col0 + k, kHalfMax));
+          }
         }
         if (h.dtype == FeatureDtype::fp32) {
           std::memcpy(q, src, run * 4);
@@ -148,10 +159,7 @@ std::vector<std::uint8_t> encode_features(const PacketHeader& h, std::span<const
         } else {
           for (std::size_t k = 0; k < run; ++k) {
             const std::uint16_t v = float_to_half_bits(src[k]);
-            if ((v & 0x7c00u) == 0x7c00u)
-              fail("features", fmt::format("value {} at channel {} row {} col {} exceeds the fp16 "
-                                           "range (±{})", src[k], ch, j, b.col0 + k, kHalfMax));
-            put<std::uint16_t>(q, v);
+            std::memcpy(q, &v, 2);  // little-endian host (static_assert above)
             q += 2;
           }
         }
@@ -226,11 +234,17 @@ FeaturePacket decode_features(std::span<const std::uint8_t> bytes, const std::st
   } else if (h.dtype == FeatureDtype::fp32) {
     std::memcpy(out.values.data(), q, values * 4);
   } else {
-    for (std::size_t k = 0; k < values; ++k) out.values[k] = half_bits_to_float(get<std::uint16_t>(q + 2 * k));
+    for (std::size_t k = 0; k < values; ++k) {
+      std::uint16_t v;
+      std::memcpy(&v, q + 2 * k, 2);
+      out.values[k] = half_bits_to_float(v);
+    }
   }
-  for (std::size_t k = 0; k < values; ++k) {
-    if (!std::isfinite(out.values[k]))
-      fail("features", fmt::format("non-finite value at position {}", k));
+  bool ok = true;  // branch-free scan; NaN and ±Inf fail it
+  for (std::size_t k = 0; k < values; ++k) ok &= std::fabs(out.values[k]) <= std::numeric_limits<float>::max();
+  if (!ok) {
+    for (std::size_t k = 0; k < values; ++k)
+      if (!std::isfinite(out.values[k])) fail("features", fmt::format("non-finite value at position {}", k));
   }
   return out;
 }

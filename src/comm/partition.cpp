@@ -34,9 +34,13 @@ void check_unit_map(std::span<const float> map, int grid_h, int grid_w, const st
     throw DataError(what, "size",
                     fmt::format("has {} values, expected H×W = {}×{} = {}", map.size(), grid_h,
                                 grid_w, n));
+  // Branch-free scan (vectorises); find the culprit only when something is wrong.
+  bool ok = true;
+  for (std::size_t k = 0; k < n; ++k) ok &= (map[k] >= 0.0f) & (map[k] <= 1.0f);  // NaN: false
+  if (ok) return;
   for (std::size_t k = 0; k < n; ++k) {
     const float v = map[k];
-    if (!(v >= 0.0f && v <= 1.0f))  // false for NaN too
+    if (!(v >= 0.0f && v <= 1.0f))
       throw DataError(what, fmt::format("row {} col {}", k / grid_w, k % grid_w),
                       fmt::format("value {} is not in [0, 1]", v));
   }
@@ -54,16 +58,20 @@ std::vector<double> cell_gap_utilities(std::span<const float> d_cav, std::span<c
   if (d_cav.size() != n || d_ego.size() != n)
     throw DataError("utility maps", "size", fmt::format("expected {} values", n));
   std::vector<double> u(part.cells(), 0.0);
-  std::vector<float> row_acc(part.cols());
+  std::vector<float> gap_row(part.grid_w());
   const int W = part.grid_w(), cw = part.cell_w();
   for (int j = 0; j < part.grid_h(); ++j) {
-    // Sum each cell's part of this row in float (≤ a_w terms), then add the row sums in double.
-    std::fill(row_acc.begin(), row_acc.end(), 0.0f);
     const float* a = d_cav.data() + static_cast<std::size_t>(j) * W;
     const float* b = d_ego.data() + static_cast<std::size_t>(j) * W;
-    for (int k = 0; k < W; ++k) row_acc[k / cw] += std::max(a[k] - b[k], 0.0f);
+    for (int k = 0; k < W; ++k) gap_row[k] = std::max(a[k] - b[k], 0.0f);  // eq. (4)
+    // Each cell's part of this row summed in float (≤ a_w terms), the rows added in double.
     double* urow = u.data() + static_cast<std::size_t>(j / part.cell_h()) * part.cols();
-    for (int q = 0; q < part.cols(); ++q) urow[q] += row_acc[q];
+    for (int q = 0; q < part.cols(); ++q) {
+      const int k1 = std::min(W, (q + 1) * cw);
+      float s = 0.0f;
+      for (int k = q * cw; k < k1; ++k) s += gap_row[k];
+      urow[q] += s;
+    }
   }
   return u;
 }
