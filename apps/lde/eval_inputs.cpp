@@ -7,6 +7,7 @@
 
 #include "lde/core/error.hpp"
 #include "lde/core/log.hpp"
+#include "lde/core/progress.hpp"
 
 namespace lde::cli {
 
@@ -17,8 +18,10 @@ nlohmann::json range_to_json(const core::BevRange& r) {
 io::DetectionSet ground_truth_set(const core::Dataset& dataset, const std::vector<std::size_t>& indices,
                                   const eval::GroundTruthOptions& options, const nlohmann::json& provenance) {
   io::DetectionSet set;
+  Progress progress("ground truth", indices.size());
   for (std::size_t i : indices) {
     const core::Frame frame = dataset.frame(i);
+    progress.advance();
     io::FrameDetections fd;
     fd.sequence = frame.sequence;
     fd.index = frame.index;

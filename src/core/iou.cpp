@@ -34,16 +34,20 @@ struct Footprint {
   std::array<Vec2, 4> corners;
   Vec2 center;
   double radius;  // half diagonal: bounding circle for quick rejection
+  double area;    // l·w
 };
 
 Footprint footprint(const Box3D& b) {
-  return {b.bev_corners(), {b.x, b.y}, 0.5 * std::hypot(b.l, b.w)};
+  return {b.bev_corners(), {b.x, b.y}, 0.5 * std::hypot(b.l, b.w), b.l * b.w};
 }
+
+double rect_intersection(const Footprint& a, const Footprint& b);
 
 double footprint_intersection(const Footprint& a, const Footprint& b) {
   const double r = a.radius + b.radius;
   if ((a.center - b.center).squaredNorm() > r * r) return 0.0;
-  return convex_intersection_area(a.corners, b.corners);
+  if (!(a.area > 0) || !(b.area > 0)) return 0.0;  // degenerate (or NaN) boxes
+  return rect_intersection(a, b);
 }
 
 double iou_from(double inter, double area_a, double area_b) {
@@ -60,35 +64,57 @@ double vertical_overlap(const Box3D& a, const Box3D& b) {
 
 }  // namespace
 
-double convex_intersection_area(std::span<const Vec2> a, std::span<const Vec2> b) {
-  if (a.size() < 3 || b.size() < 3) return 0.0;
-  if (!(std::abs(polygon_area(a)) > 0) || !(std::abs(polygon_area(b)) > 0)) return 0.0;
-  // Clip a by every edge of b (b counter-clockwise: inside is to the left).
-  std::vector<Vec2> out(a.begin(), a.end());
-  std::vector<Vec2> in;
-  in.reserve(16);
-  out.reserve(16);
-  for (std::size_t e = 0, n = b.size(); e < n && !out.empty(); ++e) {
+namespace {
+
+// Sutherland–Hodgman clipping of convex `a` by every edge of convex counter-clockwise `b` (inside
+// is to the left), into caller-provided buffers of capacity >= |a| + |b| (a convex polygon clipped
+// by a half-plane gains at most one vertex). No allocation: this is the inner loop of IoU matrices
+// and NMS.
+double clip_area(std::span<const Vec2> a, std::span<const Vec2> b, Vec2* buf_in, Vec2* buf_out) {
+  std::size_t n_out = a.size();
+  std::copy(a.begin(), a.end(), buf_out);
+  for (std::size_t e = 0, n = b.size(); e < n && n_out > 0; ++e) {
     const Vec2& ea = b[e];
     const Vec2& eb = b[(e + 1) % n];
-    in.swap(out);
-    out.clear();
-    const std::size_t m = in.size();
+    const Vec2 edge = eb - ea;
+    std::swap(buf_in, buf_out);
+    const std::size_t m = n_out;
+    n_out = 0;
     for (std::size_t i = 0; i < m; ++i) {
-      const Vec2& p = in[i];
-      const Vec2& q = in[(i + 1) % m];
-      const double sp = cross(eb - ea, p - ea);
-      const double sq = cross(eb - ea, q - ea);
+      const Vec2& p = buf_in[i];
+      const Vec2& q = buf_in[(i + 1) % m];
+      const double sp = cross(edge, p - ea);
+      const double sq = cross(edge, q - ea);
       if (sp >= 0) {
-        out.push_back(p);
-        if (sq < 0) out.push_back(line_intersection(p, q, ea, eb));
+        buf_out[n_out++] = p;
+        if (sq < 0) buf_out[n_out++] = line_intersection(p, q, ea, eb);
       } else if (sq >= 0) {
-        out.push_back(line_intersection(p, q, ea, eb));
+        buf_out[n_out++] = line_intersection(p, q, ea, eb);
       }
     }
   }
-  if (out.size() < 3) return 0.0;
-  return std::max(0.0, polygon_area(out));
+  if (n_out < 3) return 0.0;
+  return std::max(0.0, polygon_area(std::span<const Vec2>(buf_out, n_out)));
+}
+
+// Intersection of two box footprints (both counter-clockwise rectangles of positive area).
+double rect_intersection(const Footprint& a, const Footprint& b) {
+  std::array<Vec2, 8> in, out;
+  return clip_area(a.corners, b.corners, in.data(), out.data());
+}
+
+}  // namespace
+
+double convex_intersection_area(std::span<const Vec2> a, std::span<const Vec2> b) {
+  if (a.size() < 3 || b.size() < 3) return 0.0;
+  if (!(std::abs(polygon_area(a)) > 0) || !(std::abs(polygon_area(b)) > 0)) return 0.0;
+  const std::size_t cap = a.size() + b.size();
+  if (cap <= 16) {
+    std::array<Vec2, 16> in, out;
+    return clip_area(a, b, in.data(), out.data());
+  }
+  std::vector<Vec2> in(cap), out(cap);
+  return clip_area(a, b, in.data(), out.data());
 }
 
 double bev_intersection_area(const Box3D& a, const Box3D& b) {
