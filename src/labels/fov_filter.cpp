@@ -57,6 +57,8 @@ void validate(const FovFilterOptions& o) {
           "must be finite and >= 0 (m), got " + num(o.own_box_margin_m));
   require(std::isfinite(o.ground_clearance_m) && o.ground_clearance_m >= 0, "ground_clearance_m",
           "must be finite and >= 0 (m), got " + num(o.ground_clearance_m));
+  require(std::isfinite(o.beam_gap_deg) && o.beam_gap_deg >= 0 && o.beam_gap_deg < 20,
+          "beam_gap_deg", "must be in [0, 20) degrees, got " + num(o.beam_gap_deg));
   require(std::isfinite(o.min_overlap_m2) && o.min_overlap_m2 >= 0, "min_overlap_m2",
           "must be finite and >= 0 (m²), got " + num(o.min_overlap_m2));
 }
@@ -125,6 +127,8 @@ FovFilterResult fov_filter(std::span<const core::Box3D> boxes, const core::Point
   const bool use_points = options.line_of_sight && options.los_points;
   OccupancyOptions occ_options;
   occ_options.voxel_size_m = options.voxel_size_m;
+  occ_options.beam_gap_rad = options.beam_gap_deg * std::numbers::pi / 180.0;
+  occ_options.sensor_origin = origin;
   if (options.exclude_ground) {
     occ_options.min_z_m = origin.z() - options.mount_height_m + options.ground_clearance_m;
   }

@@ -14,6 +14,12 @@ VoxelOccupancy::VoxelOccupancy(const OccupancyOptions& options) : options_(optio
                       "must be finite and > 0, got " + std::to_string(options.voxel_size_m));
   }
   if (std::isnan(options.min_z_m)) throw ConfigError("", "min_z_m", "is NaN");
+  if (!(std::isfinite(options.beam_gap_rad) && options.beam_gap_rad >= 0 &&
+        options.beam_gap_rad < 0.5)) {
+    throw ConfigError("", "beam_gap_rad",
+                      "must be in [0, 0.5) rad, got " + std::to_string(options.beam_gap_rad));
+  }
+  if (!options.sensor_origin.allFinite()) throw ConfigError("", "sensor_origin", "not finite");
 }
 
 void VoxelOccupancy::grow() {
@@ -72,6 +78,9 @@ void VoxelOccupancy::build(std::span<const float> xyzi) {
   // last brick is cached and the hash table is touched far less than once per point.
   std::uint64_t cached_key = ~std::uint64_t{0};
   std::int64_t cached_index = -1;
+  const double s = options_.voxel_size_m;
+  const double gap = options_.beam_gap_rad;
+  const bool fill = gap > 0;
   for (std::size_t i = 0; i < n; ++i) {
     const float x = xyzi[4 * i], y = xyzi[4 * i + 1], z = xyzi[4 * i + 2];
     if (!(std::isfinite(x) && std::isfinite(y) && std::isfinite(z))) {
@@ -82,24 +91,37 @@ void VoxelOccupancy::build(std::span<const float> xyzi) {
       ++stats_.points_ground;
       continue;
     }
+    const Eigen::Vector3f p(x, y, z);
+    const auto occupy = [&](const VoxelKey& k) {
+      const std::uint64_t bk = brick_key(k);
+      if (bk != cached_key) {
+        cached_key = bk;
+        cached_index = find_or_insert_brick(bk);
+      }
+      const std::uint16_t local = local_index(k);
+      std::uint64_t& word = bricks_[cached_index][local >> 6];
+      const std::uint64_t bit = std::uint64_t{1} << (local & 63);
+      stats_.occupied_voxels += (word & bit) == 0;
+      word |= bit;
+      point_brick_.push_back(static_cast<std::uint32_t>(cached_index));
+      point_local_.push_back(local);
+      point_xyz_.push_back(p);
+    };
     // The same rounding as voxel_of, which the traversal uses (a multiply by 1/s could put a
     // point on a boundary into the neighbouring voxel).
-    const VoxelKey k = voxel_of(Eigen::Vector3d(x, y, z), options_.voxel_size_m);
-    const std::uint64_t bk = brick_key(k);
-    if (bk != cached_key) {
-      cached_key = bk;
-      cached_index = find_or_insert_brick(bk);
+    const Eigen::Vector3d pd(x, y, z);
+    const VoxelKey k = voxel_of(pd, s);
+    ++stats_.points_used;
+    if (fill) {
+      // The return stands for the surface up to half the angle to the next beam above and below.
+      const double half = 0.5 * (pd - options_.sensor_origin).norm() * gap;
+      const std::int32_t z0 = static_cast<std::int32_t>(std::floor((pd.z() - half) / s));
+      const std::int32_t z1 = static_cast<std::int32_t>(std::floor((pd.z() + half) / s));
+      for (std::int32_t kz = z0; kz <= z1; ++kz) occupy({k.x, k.y, kz});
+    } else {
+      occupy(k);
     }
-    const std::uint16_t local = local_index(k);
-    std::uint64_t& word = bricks_[cached_index][local >> 6];
-    const std::uint64_t bit = std::uint64_t{1} << (local & 63);
-    stats_.occupied_voxels += (word & bit) == 0;
-    word |= bit;
-    point_brick_.push_back(static_cast<std::uint32_t>(cached_index));
-    point_local_.push_back(local);
-    point_xyz_.emplace_back(x, y, z);
   }
-  stats_.points_used = point_xyz_.size();
   stats_.bricks = bricks_.size();
 
   // Counting sort of the used points by brick (CSR), for for_each_point.

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <numbers>
 #include <numeric>
 #include <random>
 #include <vector>
@@ -180,6 +181,53 @@ TEST(FovFilter, GroundRuleDecidesWhetherLowPointsOccupy) {
   o.exclude_ground = true;
   o.mount_height_m = kMount + 0.5;
   EXPECT_TRUE(kept({low}, band, o).empty());
+}
+
+// A wall at x = x0 as a 32-beam LiDAR samples it: one row of points per beam (elevations every
+// gap_deg from +10° down), dense along y.
+PointCloud ring_wall(double x0, double gap_deg) {
+  PointCloud c;
+  for (double el = 10.0; el >= -30.0; el -= gap_deg) {
+    const double z = x0 * std::tan(el * std::numbers::pi / 180.0);
+    if (z < kGround || z > 3.0) continue;
+    for (double y = -6; y <= 6; y += 0.05) c.push_back(x0, y, z, 0.2f);
+  }
+  return c;
+}
+
+TEST(FovFilter, BeamGapFillClosesTheGapsBetweenRings) {
+  // At 20 m, rings 1.3° apart are 0.45 m apart: more than a 0.2 m voxel, so rays slip between
+  // them unless each return fills its column over ±r·gap/2.
+  const PointCloud wall = ring_wall(20.0, 1.3);
+  const std::vector<Box3D> boxes{car(30.0, 0.5)};
+  auto o = opts();
+  const auto open = fov_filter(boxes, wall, o);
+  EXPECT_EQ(open.kept, (std::vector<std::size_t>{0}));  // seen through a gap
+  EXPECT_GT(open.verdicts[0].rays_blocked_point, 0);    // though some rays hit a ring
+  o.beam_gap_deg = 1.3;
+  const auto closed = fov_filter(boxes, wall, o);
+  EXPECT_TRUE(closed.kept.empty());
+  EXPECT_EQ(closed.verdicts[0].rays_blocked_point, 9);
+  EXPECT_GT(closed.occupied_voxels, open.occupied_voxels);
+  EXPECT_EQ(closed.points_used, open.points_used);  // points, not filled voxels
+  // The fill keeps the own-points rule: a car sampled ring by ring is not hidden by itself.
+  const Box3D near_car = car(18.0, 0.5, 0.2);
+  PointCloud surface;
+  add_visible_surface(surface, near_car, /*step=*/0.05);
+  PointCloud rings;  // keep only the points near a ring elevation (as a LiDAR would see them)
+  for (std::size_t i = 0; i < surface.size(); ++i) {
+    const auto p = surface.point(i);
+    const double el = std::atan2(p.z(), std::hypot(p.x(), p.y())) * 180.0 / std::numbers::pi;
+    const double ring = std::round((10.0 - el) / 1.3);
+    if (std::abs((10.0 - el) - ring * 1.3) < 0.1) rings.push_back(p.x(), p.y(), p.z(), 0.5f);
+  }
+  ASSERT_GT(rings.size(), 20u);
+  EXPECT_EQ(kept({near_car}, rings, o), (std::vector<std::size_t>{0}));
+  // ... but it hides a low box behind it.
+  const Box3D low_behind{30.0, 0.2, kGround + 0.5, 3.0, 1.6, 1.0, 0.2};
+  EXPECT_TRUE(kept({low_behind}, rings, o).empty());
+  o.beam_gap_deg = 25;
+  EXPECT_THROW((void)fov_filter(boxes, wall, o), ConfigError);
 }
 
 // ---- line of sight on boxes ---------------------------------------------------------------------

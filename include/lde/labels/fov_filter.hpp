@@ -63,6 +63,9 @@ struct FovFilterOptions {
   /// above kerbs (~0.15 m), yet below a car's body, so vehicles, walls and trees still block.
   double ground_clearance_m = 0.3;
   bool exclude_ground = true;  // false: ground points occupy too (diagnostics)
+  /// Beam-gap fill (ours, docs/fov_filter.md): a return at range r occupies its voxel column over
+  /// ±r·beam_gap_deg/2, so a surface sampled ring by ring is closed between the rings. 0 = off.
+  double beam_gap_deg = 0.0;
 
   // --- non-occlusion --------------------------------------------------------------------------
   /// Shrunken BEV footprints overlap when their intersection area exceeds this (m²; ours: any

@@ -100,6 +100,11 @@ struct OccupancyOptions {
   double voxel_size_m = 0.2;  // voxel edge, m (DESIGN §9)
   /// Points with z below this (cloud frame, m) do not occupy (the ground rule); -inf keeps all.
   double min_z_m = -std::numeric_limits<double>::infinity();
+  /// Beam-gap fill: a return at range r also occupies the voxels of its column within
+  /// ±r·beam_gap_rad/2 in z, closing the vertical gaps a ring-by-ring LiDAR leaves in a surface
+  /// (radians; 0 = off, each point occupies its own voxel only).
+  double beam_gap_rad = 0.0;
+  Eigen::Vector3d sensor_origin = Eigen::Vector3d::Zero();  // for r in the beam-gap fill, m
 };
 
 /// Which points of a cloud were used.
