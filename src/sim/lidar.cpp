@@ -59,6 +59,8 @@ RayScene::RayScene(const std::vector<TriangleMesh>& meshes, const RayScene* inst
   impl_->scene.reset(rtcNewScene(d));
   check(d, "rtcNewScene");
   RTCScene s = impl_->scene.get();
+  // MEDIUM for both the town and a frame's actors: LOW built the actors' scene faster but made
+  // the frame slower overall (bench_sim, BM_Frames).
   rtcSetSceneBuildQuality(s, RTC_BUILD_QUALITY_MEDIUM);
   impl_->instanced = instanced;
   impl_->materials.reserve(meshes.size());
@@ -136,69 +138,107 @@ ScanResult scan(const RayScene& scene, const core::LidarSpec& lidar,
   std::vector<std::vector<std::uint32_t>> counts(threads, std::vector<std::uint32_t>(n_geom, 0));
   std::atomic<int> next{0};
 
+  // One surface hit: which geometry of the top scene (−1: the static town) and its material.
+  struct Hit {
+    float t;
+    int geom;
+    const Material* material;
+    Eigen::Vector3f normal;
+  };
+  const auto resolve = [&](unsigned geom_id, unsigned inst_id, unsigned prim_id, float t, float nx,
+                           float ny, float nz) -> Hit {
+    if (inst_id != RTC_INVALID_GEOMETRY_ID) return {t, -1, &stat->materials[geom_id][prim_id], {nx, ny, nz}};
+    const int g = static_cast<int>(geom_id);
+    return {t, g, &top.materials[g][prim_id], {nx, ny, nz}};
+  };
+  // Whether a ray goes on past this surface: the agent's own body, or a porous one (one draw).
+  const auto passes = [&](const Hit& h, Rng& rng) {
+    if (h.geom >= 0 && h.geom == options.exclude_geometry) return true;
+    return h.material->porosity > 0.0f && rng.uniform() < h.material->porosity;
+  };
+
   const auto cast_beam = [&](int b, std::vector<float>& out, std::vector<std::uint32_t>& count) {
     Rng rng(derive_seed({seed, static_cast<std::uint64_t>(b)}));
     const double el = lidar.vertical_angles_deg[b] * kPi / 180.0;
     const float ce = static_cast<float>(std::cos(el)), se = static_cast<float>(std::sin(el));
-    RTCIntersectContext ctx;
-    rtcInitIntersectContext(&ctx);
+    RTCIntersectContext ctx16, ctx1;
+    rtcInitIntersectContext(&ctx16);
+    ctx16.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;  // neighbouring azimuths: coherent packets
+    rtcInitIntersectContext(&ctx1);
     out.reserve(4 * steps);
-    for (int a = 0; a < steps; ++a) {
-      const Eigen::Vector3f ds(ce * cos_az[a], ce * sin_az[a], se);
-      const Eigen::Vector3f dw = R * ds;
-      RTCRayHit rh;
-      rh.ray.org_x = origin.x();
-      rh.ray.org_y = origin.y();
-      rh.ray.org_z = origin.z();
-      rh.ray.dir_x = dw.x();
-      rh.ray.dir_y = dw.y();
-      rh.ray.dir_z = dw.z();
-      rh.ray.tnear = 0.0f;
-      rh.ray.time = 0.0f;
-      rh.ray.mask = 0xFFFFFFFFu;
-      rh.ray.id = 0;
-      rh.ray.flags = 0;
-      const Material* material = nullptr;
-      int top_geom = -1;
-      for (int attempt = 0; attempt <= kMaxContinues; ++attempt) {
-        rh.ray.tfar = range;
-        rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
-        rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
-        rtcIntersect1(top.scene.get(), &ctx, &rh);
-        if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) break;
-        const Material* m;
-        int g = -1;
-        if (rh.hit.instID[0] != RTC_INVALID_GEOMETRY_ID) {
-          m = &stat->materials[rh.hit.geomID][rh.hit.primID];
-        } else {
-          g = static_cast<int>(rh.hit.geomID);
-          m = &top.materials[g][rh.hit.primID];
-        }
-        const bool ignored = g >= 0 && g == options.exclude_geometry;
-        if (ignored || (m->porosity > 0.0f && rng.uniform() < m->porosity)) {
-          rh.ray.tnear = rh.ray.tfar + kContinueEps;
-          if (rh.ray.tnear >= range) break;
-          continue;
-        }
-        material = m;
-        top_geom = g;
-        break;
+    constexpr int kPacket = 16;
+    alignas(64) RTCRayHit16 packet;
+    alignas(64) int valid[kPacket];
+    Eigen::Vector3f ds[kPacket], dw[kPacket];
+    for (int a0 = 0; a0 < steps; a0 += kPacket) {
+      const int n = std::min(kPacket, steps - a0);
+      for (int k = 0; k < kPacket; ++k) {
+        valid[k] = k < n ? -1 : 0;
+        const int a = std::min(a0 + k, steps - 1);
+        ds[k] = Eigen::Vector3f(ce * cos_az[a], ce * sin_az[a], se);
+        dw[k] = R * ds[k];
+        packet.ray.org_x[k] = origin.x();
+        packet.ray.org_y[k] = origin.y();
+        packet.ray.org_z[k] = origin.z();
+        packet.ray.dir_x[k] = dw[k].x();
+        packet.ray.dir_y[k] = dw[k].y();
+        packet.ray.dir_z[k] = dw[k].z();
+        packet.ray.tnear[k] = 0.0f;
+        packet.ray.tfar[k] = range;
+        packet.ray.time[k] = 0.0f;
+        packet.ray.mask[k] = 0xFFFFFFFFu;
+        packet.ray.id[k] = static_cast<unsigned>(k);
+        packet.ray.flags[k] = 0;
+        packet.hit.geomID[k] = RTC_INVALID_GEOMETRY_ID;
+        packet.hit.instID[0][k] = RTC_INVALID_GEOMETRY_ID;
       }
-      if (!material) continue;
-      float r = rh.ray.tfar;
-      if (sigma > 0.0f) r += sigma * static_cast<float>(rng.normal());
-      if (dropout > 0.0 && rng.uniform() < dropout) continue;
-      if (!(r > 0.0f) || r > range) continue;  // never a return beyond the range
-      Eigen::Vector3f n(rh.hit.Ng_x, rh.hit.Ng_y, rh.hit.Ng_z);
-      const float nn = n.norm();
-      const float cos_inc = nn > 0 ? std::abs(n.dot(dw)) / nn : 1.0f;
-      // Lambertian return with a small specular floor; the material sets the level.
-      double intensity = material->reflectivity * (0.15 + 0.85 * cos_inc);
-      if (i_sigma > 0) intensity += i_sigma * rng.normal();
-      intensity = std::clamp(intensity, 0.0, 1.0);
-      const Eigen::Vector3f p = ds * r;
-      out.insert(out.end(), {p.x(), p.y(), p.z(), static_cast<float>(intensity)});
-      if (top_geom >= 0) ++count[top_geom];
+      rtcIntersect16(valid, top.scene.get(), &ctx16, &packet);
+      for (int k = 0; k < n; ++k) {
+        if (packet.hit.geomID[k] == RTC_INVALID_GEOMETRY_ID) continue;
+        Hit h = resolve(packet.hit.geomID[k], packet.hit.instID[0][k], packet.hit.primID[k],
+                        packet.ray.tfar[k], packet.hit.Ng_x[k], packet.hit.Ng_y[k], packet.hit.Ng_z[k]);
+        bool found = true;
+        // Rare: the ray goes on past its first surface; follow it alone.
+        for (int attempt = 0; passes(h, rng); ++attempt) {
+          found = false;
+          if (attempt >= kMaxContinues) break;
+          RTCRayHit rh;
+          rh.ray.org_x = origin.x();
+          rh.ray.org_y = origin.y();
+          rh.ray.org_z = origin.z();
+          rh.ray.dir_x = dw[k].x();
+          rh.ray.dir_y = dw[k].y();
+          rh.ray.dir_z = dw[k].z();
+          rh.ray.tnear = h.t + kContinueEps;
+          rh.ray.tfar = range;
+          rh.ray.time = 0.0f;
+          rh.ray.mask = 0xFFFFFFFFu;
+          rh.ray.id = 0;
+          rh.ray.flags = 0;
+          rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+          rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
+          if (rh.ray.tnear >= range) break;
+          rtcIntersect1(top.scene.get(), &ctx1, &rh);
+          if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) break;
+          h = resolve(rh.hit.geomID, rh.hit.instID[0], rh.hit.primID, rh.ray.tfar, rh.hit.Ng_x,
+                      rh.hit.Ng_y, rh.hit.Ng_z);
+          found = true;
+        }
+        if (!found) continue;
+        float r = h.t;
+        if (sigma > 0.0f) r += sigma * static_cast<float>(rng.normal());
+        if (dropout > 0.0 && rng.uniform() < dropout) continue;
+        if (!(r > 0.0f) || r > range) continue;  // never a return beyond the range
+        const float nn = h.normal.norm();
+        const float cos_inc = nn > 0 ? std::abs(h.normal.dot(dw[k])) / nn : 1.0f;
+        // Lambertian return with a small floor; the material sets the level.
+        double intensity = h.material->reflectivity * (0.15 + 0.85 * cos_inc);
+        if (i_sigma > 0) intensity += i_sigma * rng.normal();
+        intensity = std::clamp(intensity, 0.0, 1.0);
+        const Eigen::Vector3f p = ds[k] * r;
+        out.insert(out.end(), {p.x(), p.y(), p.z(), static_cast<float>(intensity)});
+        if (h.geom >= 0) ++count[h.geom];
+      }
     }
   };
 
