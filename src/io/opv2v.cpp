@@ -25,6 +25,20 @@ namespace {
 
 constexpr double kDeg = std::numbers::pi / 180.0;
 constexpr int kLdeYamlVersion = 1;  // version of the `lde` map our exporter adds
+// Agent ids are non-negative everywhere in LDE (the native format requires it); V2XSet's RSU
+// folders −1, −2, ... become agents 1000001, 1000002, ... (vehicle ids are CARLA actor ids, far
+// smaller).
+constexpr int kInfrastructureIdBase = 1000000;
+
+int agent_id_of_folder(int folder, const fs::path& dir) {
+  if (folder >= 0) {
+    if (folder > kInfrastructureIdBase)
+      throw DataError(dir.string(), "", fmt::format("vehicle id {} collides with the ids given to RSUs", folder));
+    return folder;
+  }
+  if (folder < -kInfrastructureIdBase) throw DataError(dir.string(), "", "RSU id out of range");
+  return kInfrastructureIdBase - folder;
+}
 
 bool ends_with(const std::string& s, const std::string& suffix) {
   return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
@@ -302,7 +316,7 @@ core::Frame Opv2vDataset::frame(std::size_t i) const {
     AgentFile af;
     af.folder_id = folder;
     af.lde = y.find("lde");
-    af.agent.id = folder;
+    af.agent.id = agent_id_of_folder(folder, ref.scenario_dir / std::to_string(folder));
     af.agent.kind = folder < 0 ? core::AgentKind::infrastructure : core::AgentKind::vehicle;
     af.agent.lidar = options_.lidar;
     af.agent.T_world_from_sensor = pose_from_carla(y.at("lidar_pose").numbers(6));

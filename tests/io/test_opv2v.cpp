@@ -63,7 +63,7 @@ TEST(Opv2v, FrameConvertsCarlaToRightHanded) {
   ASSERT_EQ(f.agents.size(), 3u);
   EXPECT_EQ(f.agents[0].id, 641);
   EXPECT_EQ(f.agents[1].id, 650);
-  EXPECT_EQ(f.agents[2].id, -1);
+  EXPECT_EQ(f.agents[2].id, 1000001);  // RSU folder -1
   EXPECT_EQ(f.agents[0].kind, AgentKind::vehicle);
   EXPECT_EQ(f.agents[2].kind, AgentKind::infrastructure);
   EXPECT_EQ(f.agents[0].lidar, lde::io::opv2v_default_lidar());

@@ -8,7 +8,9 @@
 // <split> is train / validate / test (other folder names become splits of that name); a ROOT that
 // holds scenarios directly gets 8:1:1 splits by scenario. Agent ids: the learner is the smallest
 // non-negative id (OpenCOOD sorts the folder names as strings; we sort numerically — the two agree
-// unless ids have different digit counts), negative ids are infrastructure (V2XSet's RSUs).
+// unless ids have different digit counts), negative ids are infrastructure (V2XSet's RSUs). Agent
+// ids are the folder ids, except RSU folder −k, which becomes agent 1000000 + k (LDE's agent ids
+// are non-negative).
 //
 // CARLA is left-handed (x forward, y right, z up); we flip y at this boundary, nowhere else:
 // points (x, y, z) → (x, −y, z); poses [x, y, z, roll, yaw, pitch] (deg) → make_pose(x, −y, z,
