@@ -137,6 +137,21 @@ void BM_FovFilter(benchmark::State& state) {
 }
 BENCHMARK(BM_FovFilter)->Unit(benchmark::kMillisecond);
 
+// With the beam-gap fill of the source LiDAR (64 beams over 26.9°: 0.427° apart).
+void BM_FovFilterBeamGap(benchmark::State& state) {
+  const Scene& s = scene();
+  auto o = options();
+  o.beam_gap_deg = (2.0 + 24.9) / 63.0;
+  lde::labels::FovFilterResult r;
+  for (auto _ : state) {
+    r = lde::labels::fov_filter(s.labels, s.cloud, o);
+    benchmark::DoNotOptimize(r.kept.data());
+  }
+  set_counters(state, r);
+  state.SetItemsProcessed(state.iterations() * static_cast<std::int64_t>(s.labels.size()));
+}
+BENCHMARK(BM_FovFilterBeamGap)->Unit(benchmark::kMillisecond);
+
 // The rules without the point occupancy (boxes, overlap, range only).
 void BM_FovFilterNoPoints(benchmark::State& state) {
   const Scene& s = scene();
