@@ -1,15 +1,17 @@
 #pragma once
-// The native dataset format (DESIGN §4), versioned:
-//   DIR/dataset.yaml                          format_version, name, domain, bev_range, attributes
-//                                             (preset, seed, ...), splits (name -> sequences),
+// The native dataset format (DESIGN §4), versioned; field by field in docs/formats.md:
+//   DIR/dataset.yaml                          format, format_version, name, domain, bev_range,
+//                                             attributes (preset, seed, ...), splits (name ->
+//                                             {sequences: [...]} or {frames: [positions]}),
 //                                             frames (ordered list of {sequence, index})
-//   DIR/frames/<seq>/<index>/frame.json       timestamp, agents (id, kind, pose, lidar spec, own box,
-//                                             point count), objects (id, class, type, box, points
-//                                             per agent)
-//   DIR/frames/<seq>/<index>/agent_<id>.bin   float32 N×4 [x, y, z, intensity], little-endian
-// Every file is written under a temporary name and renamed into place; the whole dataset is
-// written into DIR.partial and renamed to DIR when complete, so an interrupted write leaves nothing
-// that looks like a dataset.
+//   DIR/frames/<seq>/<index:06d>/frame.json   timestamp, agents (id, kind, pose [R|t], lidar spec,
+//                                             own box, point count), objects (id, class, type,
+//                                             box, points per agent)
+//   DIR/frames/<seq>/<index:06d>/agent_<id>.bin   float32 N×4 [x, y, z, intensity], little-endian
+// Every value round-trips bit-exactly. The whole dataset is written into DIR.partial and renamed
+// to DIR when complete (dataset.yaml last), so an interrupted or failed write leaves nothing that
+// looks like a dataset, and an overwrite keeps the previous DIR until the new one is complete.
+// Readers validate every field: DataError names the file and the field (`agents[1].lidar.range_m`).
 
 #include <filesystem>
 #include <map>
