@@ -97,9 +97,7 @@ std::vector<std::uint32_t> half_cells() {
   return c;
 }
 
-lc::PacketHeader header(lc::FeatureDtype dt) {
-  return {1, 7, 256, 256, 64, 4, 4, dt};
-}
+lc::PacketHeader header(lc::FeatureDtype dt) { return {1, 7, 256, 256, 64, 4, 4, dt}; }
 
 void BM_Encode(benchmark::State& state) {
   const auto dt = static_cast<lc::FeatureDtype>(state.range(0));

@@ -45,9 +45,12 @@ struct Stats {
     for (double v : values) s += v;
     return values.empty() ? NAN : s / values.size();
   }
-  double min() const { return values.empty() ? NAN : *std::min_element(values.begin(), values.end()); }
+  double min() const {
+    return values.empty() ? NAN : *std::min_element(values.begin(), values.end());
+  }
   nlohmann::json json() const {
-    return {{"n", values.size()}, {"mean", values.empty() ? nlohmann::json() : nlohmann::json(mean())},
+    return {{"n", values.size()},
+            {"mean", values.empty() ? nlohmann::json() : nlohmann::json(mean())},
             {"min", values.empty() ? nlohmann::json() : nlohmann::json(min())}};
   }
 };
@@ -75,11 +78,13 @@ int run(const Options& opt) {
   sh.dtype = lde::comm::feature_dtype_from_string(opt.dtype);
 
   Stats g_exact, g_lp, r_lp, rp_lp, w_lp, exact_lp, greedy_ms, budget_used, budget_ms_stat;
-  int greedy_optimal = 0, exact_done = 0, exact_skipped = 0, no_utility = 0, greedy_below_random = 0;
+  int greedy_optimal = 0, exact_done = 0, exact_skipped = 0, no_utility = 0,
+      greedy_below_random = 0;
   nlohmann::json per_instance = nlohmann::json::array();
   lde::Progress progress("share-gap", static_cast<std::size_t>(opt.instances));
   for (int i = 0; i < opt.instances; ++i) {
-    const auto scene = lde::comm::make_synthetic_scene(so, opt.seed + static_cast<std::uint64_t>(i));
+    const auto scene =
+        lde::comm::make_synthetic_scene(so, opt.seed + static_cast<std::uint64_t>(i));
     const auto in = scene.inputs();
     auto o = sh;
     o.policy = "full";
@@ -90,7 +95,8 @@ int run(const Options& opt) {
     o.policy = "greedy";
     const auto t0 = std::chrono::steady_clock::now();
     const auto greedy = lde::comm::select_features(in, o);
-    greedy_ms.add(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+    greedy_ms.add(
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
     o.policy = "random";
     o.seed = opt.seed + static_cast<std::uint64_t>(i);
     const double random = lde::comm::select_features(in, o).utility_captured;
@@ -152,37 +158,55 @@ int run(const Options& opt) {
   progress.finish();
 
   auto fmt_stat = [](const Stats& s) {
-    return s.values.empty() ? std::string("n/a") : fmt::format("mean {:.4f}  min {:.4f}  (n={})", s.mean(), s.min(), s.values.size());
+    return s.values.empty()
+               ? std::string("n/a")
+               : fmt::format("mean {:.4f}  min {:.4f}  (n={})", s.mean(), s.min(), s.values.size());
   };
-  std::printf("share-gap: %d instances, %d CAVs, grid %dx%d at %.2f m, cells %dx%d, C=%d %s, budget %s\n",
-              opt.instances, opt.cavs, opt.grid[0], opt.grid[1], opt.res_m, opt.cell, opt.cell,
-              opt.channels, opt.dtype.c_str(),
-              opt.budget_ms ? fmt::format("{} ms", *opt.budget_ms).c_str()
-                            : fmt::format("{} x latency of full", opt.budget_fraction).c_str());
-  std::printf("  greedy / exact      %s; greedy optimal in %d of %d\n", fmt_stat(g_exact).c_str(), greedy_optimal, exact_done);
+  std::printf(
+      "share-gap: %d instances, %d CAVs, grid %dx%d at %.2f m, cells %dx%d, C=%d %s, budget %s\n",
+      opt.instances, opt.cavs, opt.grid[0], opt.grid[1], opt.res_m, opt.cell, opt.cell,
+      opt.channels, opt.dtype.c_str(),
+      opt.budget_ms ? fmt::format("{} ms", *opt.budget_ms).c_str()
+                    : fmt::format("{} x latency of full", opt.budget_fraction).c_str());
+  std::printf("  greedy / exact      %s; greedy optimal in %d of %d\n", fmt_stat(g_exact).c_str(),
+              greedy_optimal, exact_done);
   std::printf("  exact  / LP bound   %s\n", fmt_stat(exact_lp).c_str());
   std::printf("  greedy / LP bound   %s\n", fmt_stat(g_lp).c_str());
-  std::printf("  random / LP bound   %s (all cells), %s (positive cells only)\n", fmt_stat(r_lp).c_str(), fmt_stat(rp_lp).c_str());
+  std::printf("  random / LP bound   %s (all cells), %s (positive cells only)\n",
+              fmt_stat(r_lp).c_str(), fmt_stat(rp_lp).c_str());
   std::printf("  where2comm / LP     %s\n", fmt_stat(w_lp).c_str());
-  std::printf("  greedy below random (positive only) in %d instances; exact skipped %d; no utility %d\n",
-              greedy_below_random, exact_skipped, no_utility);
+  std::printf(
+      "  greedy below random (positive only) in %d instances; exact skipped %d; no utility %d\n",
+      greedy_below_random, exact_skipped, no_utility);
   std::printf("  greedy selection    %.3f ms mean; budget used %.3f mean; budget %.3f ms mean\n",
               greedy_ms.mean(), budget_used.mean(), budget_ms_stat.mean());
 
   if (!opt.json_out.empty()) {
     nlohmann::json j = {
         {"command", "share-gap"},
-        {"instances", opt.instances}, {"cavs", opt.cavs}, {"grid", opt.grid}, {"cell", opt.cell},
-        {"res_m", opt.res_m}, {"channels", opt.channels}, {"dtype", opt.dtype},
+        {"instances", opt.instances},
+        {"cavs", opt.cavs},
+        {"grid", opt.grid},
+        {"cell", opt.cell},
+        {"res_m", opt.res_m},
+        {"channels", opt.channels},
+        {"dtype", opt.dtype},
         {"budget_ms", opt.budget_ms ? nlohmann::json(*opt.budget_ms) : nlohmann::json()},
-        {"budget_fraction_of_full", opt.budget_ms ? nlohmann::json() : nlohmann::json(opt.budget_fraction)},
+        {"budget_fraction_of_full",
+         opt.budget_ms ? nlohmann::json() : nlohmann::json(opt.budget_fraction)},
         {"seed", opt.seed},
-        {"greedy_over_exact", g_exact.json()}, {"greedy_optimal", greedy_optimal},
-        {"exact_solved", exact_done}, {"exact_skipped", exact_skipped},
-        {"exact_over_lp", exact_lp.json()}, {"greedy_over_lp", g_lp.json()},
-        {"random_over_lp", r_lp.json()}, {"random_positive_only_over_lp", rp_lp.json()},
-        {"where2comm_over_lp", w_lp.json()}, {"greedy_below_random_positive_only", greedy_below_random},
-        {"greedy_ms", greedy_ms.json()}, {"per_instance", per_instance}};
+        {"greedy_over_exact", g_exact.json()},
+        {"greedy_optimal", greedy_optimal},
+        {"exact_solved", exact_done},
+        {"exact_skipped", exact_skipped},
+        {"exact_over_lp", exact_lp.json()},
+        {"greedy_over_lp", g_lp.json()},
+        {"random_over_lp", r_lp.json()},
+        {"random_positive_only_over_lp", rp_lp.json()},
+        {"where2comm_over_lp", w_lp.json()},
+        {"greedy_below_random_positive_only", greedy_below_random},
+        {"greedy_ms", greedy_ms.json()},
+        {"per_instance", per_instance}};
     lde::io::write_file_atomic(opt.json_out, j.dump(2) + "\n");
   }
   return 0;
@@ -193,19 +217,29 @@ lde::cli::Register reg{
     "Optimality gap of the greedy feature selection (problem 5) on random sparse-blob instances",
     [](CLI::App& app) {
       auto opt = std::make_shared<Options>();
-      app.add_option("--instances", opt->instances, "number of random instances")->capture_default_str();
+      app.add_option("--instances", opt->instances, "number of random instances")
+          ->capture_default_str();
       app.add_option("--cavs", opt->cavs, "CAVs per instance")->capture_default_str();
-      app.add_option("--grid", opt->grid, "grid H W (the learner's BEV map)")->expected(2)->capture_default_str();
+      app.add_option("--grid", opt->grid, "grid H W (the learner's BEV map)")
+          ->expected(2)
+          ->capture_default_str();
       app.add_option("--cell", opt->cell, "cell size a (a x a grids)")->capture_default_str();
-      app.add_option("--res-m", opt->res_m, "metres per grid (sets object density and blob size)")->capture_default_str();
-      app.add_option("--channels", opt->channels, "feature channels C on the wire")->capture_default_str();
+      app.add_option("--res-m", opt->res_m, "metres per grid (sets object density and blob size)")
+          ->capture_default_str();
+      app.add_option("--channels", opt->channels, "feature channels C on the wire")
+          ->capture_default_str();
       app.add_option("--dtype", opt->dtype, "fp32 or fp16 on the wire")->capture_default_str();
-      app.add_option("--budget-ms", opt->budget_ms, "latency budget T in ms (default: --budget-fraction)");
+      app.add_option("--budget-ms", opt->budget_ms,
+                     "latency budget T in ms (default: --budget-fraction)");
       app.add_option("--budget-fraction", opt->budget_fraction,
-                     "T as a fraction of the latency `full` needs on each instance")->capture_default_str();
-      app.add_option("--seed", opt->seed, "seed of the first instance (instance i uses seed + i)")->capture_default_str();
-      app.add_option("--exact", opt->exact, "exact solver: auto (<= 400 items), on, off")->capture_default_str();
-      app.add_option("--node-limit", opt->node_limit, "branch-and-bound nodes per exact solve")->capture_default_str();
+                     "T as a fraction of the latency `full` needs on each instance")
+          ->capture_default_str();
+      app.add_option("--seed", opt->seed, "seed of the first instance (instance i uses seed + i)")
+          ->capture_default_str();
+      app.add_option("--exact", opt->exact, "exact solver: auto (<= 400 items), on, off")
+          ->capture_default_str();
+      app.add_option("--node-limit", opt->node_limit, "branch-and-bound nodes per exact solve")
+          ->capture_default_str();
       app.add_option("--json", opt->json_out, "write the summary and per-instance values as JSON");
       return [opt] { return run(*opt); };
     }};

@@ -59,8 +59,9 @@ std::uint64_t frame_key(std::string_view sequence, int index) {
 std::uint64_t frame_key(const core::Frame& frame) { return frame_key(frame.sequence, frame.index); }
 
 double rayleigh_fading_gain(std::uint64_t seed, std::uint64_t key, int agent_id) {
-  const std::uint64_t x = splitmix64(
-      seed ^ splitmix64(key ^ splitmix64(static_cast<std::uint64_t>(static_cast<std::uint32_t>(agent_id)))));
+  const std::uint64_t x =
+      splitmix64(seed ^ splitmix64(key ^ splitmix64(static_cast<std::uint64_t>(
+                                             static_cast<std::uint32_t>(agent_id)))));
   // 53 random bits to u in (0, 1): never 0 (log) and never 1 (a zero gain would be an outage).
   const double u = (static_cast<double>(x >> 11) + 0.5) * 0x1.0p-53;
   return -std::log(u);  // Exp(1) by inversion

@@ -15,7 +15,7 @@ namespace {
 
 struct Increment {
   std::uint32_t group;
-  double cost;   // seconds
+  double cost;  // seconds
   double value;
   double slope;  // value / cost
 };
@@ -41,7 +41,8 @@ std::vector<Increment> hull_increments(const MckpInstance& inst) {
         const auto& a = hull[hull.size() - 2];
         const auto& b = hull.back();
         // b is LP-dominated when the slope a→b does not exceed b→p.
-        if ((b.second - a.second) * (p.first - b.first) <= (p.second - b.second) * (b.first - a.first))
+        if ((b.second - a.second) * (p.first - b.first) <=
+            (p.second - b.second) * (b.first - a.first))
           hull.pop_back();
         else
           break;
@@ -91,10 +92,12 @@ void validate(const MckpInstance& inst) {
     throw Error(fmt::format("MCKP instance: budget {} s must be >= 0", inst.budget_s));
   for (std::size_t i = 0; i < inst.items.size(); ++i) {
     const auto& it = inst.items[i];
-    if (it.group >= inst.groups || it.owner >= owners || !(std::isfinite(it.value) && it.value >= 0) ||
-        it.bytes == 0)
-      throw Error(fmt::format("MCKP instance: item {} (group {}, owner {}, value {}, {} bytes) is "
-                              "invalid (value must be finite and >= 0, bytes > 0)", i, it.group, it.owner, it.value, it.bytes));
+    if (it.group >= inst.groups || it.owner >= owners ||
+        !(std::isfinite(it.value) && it.value >= 0) || it.bytes == 0)
+      throw Error(
+          fmt::format("MCKP instance: item {} (group {}, owner {}, value {}, {} bytes) is "
+                      "invalid (value must be finite and >= 0, bytes > 0)",
+                      i, it.group, it.owner, it.value, it.bytes));
   }
 }
 
@@ -116,7 +119,8 @@ MckpSolution take_in_order(const MckpInstance& inst, std::span<const std::size_t
     const MckpItem& it = inst.items[idx];
     if (exclusive_groups && taken[it.group]) continue;  // (5b)
     const std::uint64_t nb =
-        sol.owner_bytes[it.owner] + it.bytes + (sol.owner_bytes[it.owner] == 0 ? inst.owner_fixed_bytes[it.owner] : 0);
+        sol.owner_bytes[it.owner] + it.bytes +
+        (sol.owner_bytes[it.owner] == 0 ? inst.owner_fixed_bytes[it.owner] : 0);
     const double ns = inst.seconds(it.owner, nb);
     // Same owner-order sum as total_seconds, with this owner's new total: (5c).
     double total = 0.0;
@@ -182,7 +186,8 @@ MckpSolution exact_mckp(const MckpInstance& inst, const ExactOptions& options) {
     auto& v = group_items[g];
     if (v.empty()) continue;
     std::sort(v.begin(), v.end(), [&](std::size_t a, std::size_t b) {
-      return inst.items[a].value != inst.items[b].value ? inst.items[a].value > inst.items[b].value : a < b;
+      return inst.items[a].value != inst.items[b].value ? inst.items[a].value > inst.items[b].value
+                                                        : a < b;
     });
     best_in[g] = inst.items[v.front()].value;
     active.push_back(g);
@@ -208,9 +213,10 @@ MckpSolution exact_mckp(const MckpInstance& inst, const ExactOptions& options) {
 
   auto dfs = [&](auto&& self, std::size_t d) -> void {
     if (++nodes > options.node_limit)
-      throw Error(fmt::format("exact MCKP: more than {} branch-and-bound nodes ({} groups, {} items): "
-                              "the instance is too large for the exact solver",
-                              options.node_limit, active.size(), inst.items.size()));
+      throw Error(
+          fmt::format("exact MCKP: more than {} branch-and-bound nodes ({} groups, {} items): "
+                      "the instance is too large for the exact solver",
+                      options.node_limit, active.size(), inst.items.size()));
     if (value > best.value) {
       best.value = value;
       best.chosen = chosen;

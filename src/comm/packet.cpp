@@ -27,7 +27,8 @@ constexpr int kMaxChannels = 65535;
 
 template <typename T>
 void put(std::uint8_t* p, T v) {
-  for (std::size_t b = 0; b < sizeof(T); ++b) p[b] = static_cast<std::uint8_t>(static_cast<std::uint64_t>(v) >> (8 * b));
+  for (std::size_t b = 0; b < sizeof(T); ++b)
+    p[b] = static_cast<std::uint8_t>(static_cast<std::uint64_t>(v) >> (8 * b));
 }
 
 template <typename T>
@@ -56,7 +57,8 @@ std::uint32_t packet_crc(std::span<const std::uint8_t> bytes, std::size_t crc_of
 
 // Validates the sizes a header carries; `fail` builds the error.
 template <typename Fail>
-void check_sizes(long long grid_h, long long grid_w, long long cell_h, long long cell_w, Fail fail) {
+void check_sizes(long long grid_h, long long grid_w, long long cell_h, long long cell_w,
+                 Fail fail) {
   if (grid_h < 1 || grid_h > kMaxSide || grid_w < 1 || grid_w > kMaxSide)
     fail("grid", fmt::format("grid {}x{} is not within 1..{}", grid_h, grid_w, kMaxSide));
   if (cell_h < 1 || cell_h > kMaxSide || cell_w < 1 || cell_w > kMaxSide)
@@ -67,7 +69,8 @@ template <typename Fail>
 void check_cells(std::span<const std::uint32_t> cells, std::uint32_t n_cells, Fail fail) {
   for (std::size_t k = 0; k < cells.size(); ++k) {
     if (cells[k] >= n_cells)
-      fail("cells", fmt::format("index {} at position {} is outside the {} cells", cells[k], k, n_cells));
+      fail("cells",
+           fmt::format("index {} at position {} is outside the {} cells", cells[k], k, n_cells));
     if (k > 0 && cells[k] <= cells[k - 1])
       fail("cells", fmt::format("indices not strictly ascending at position {} ({} after {})", k,
                                 cells[k], cells[k - 1]));
@@ -105,8 +108,8 @@ std::vector<std::uint8_t> encode_features(const PacketHeader& h, std::span<const
   const CellPartition part(h.grid_h, h.grid_w, h.cell_h, h.cell_w);
   const std::size_t hw = static_cast<std::size_t>(h.grid_h) * h.grid_w;
   if (features.size() != hw * h.channels)
-    fail("features", fmt::format("{} values, expected C×H×W = {}×{}×{}", features.size(), h.channels,
-                                 h.grid_h, h.grid_w));
+    fail("features", fmt::format("{} values, expected C×H×W = {}×{}×{}", features.size(),
+                                 h.channels, h.grid_h, h.grid_w));
   check_cells(cells, part.cells(), fail);
 
   const PacketCost cost{h.channels, h.dtype};
@@ -139,18 +142,21 @@ std::vector<std::uint8_t> encode_features(const PacketHeader& h, std::span<const
         const float* src = features.data() + ch * hw + j * W + b.col0;
         // Branch-free range check (fp32: finite; fp16: |x| < 65520, which rounds to ≤ 65504);
         // the culprit is looked for only when it fails.
-        const float limit = h.dtype == FeatureDtype::fp32 ? std::numeric_limits<float>::max() : 65520.0f;
+        const float limit =
+            h.dtype == FeatureDtype::fp32 ? std::numeric_limits<float>::max() : 65520.0f;
         bool ok = true;
         for (std::size_t k = 0; k < run; ++k)
-          ok &= h.dtype == FeatureDtype::fp32 ? std::fabs(src[k]) <= limit : std::fabs(src[k]) < limit;
+          ok &= h.dtype == FeatureDtype::fp32 ? std::fabs(src[k]) <= limit
+                                              : std::fabs(src[k]) < limit;
         if (!ok) {
           for (std::size_t k = 0; k < run; ++k) {
             if (!std::isfinite(src[k]))
-              fail("features", fmt::format("non-finite value {} at channel {} row {} col {}", src[k],
-                                           ch, j, b.col0 + k));
+              fail("features", fmt::format("non-finite value {} at channel {} row {} col {}",
+                                           src[k], ch, j, b.col0 + k));
             if (!(std::fabs(src[k]) < limit))
               fail("features", fmt::format("value {} at channel {} row {} col {} exceeds the fp16 "
-                                           "range (±{})", src[k], ch, j, b.col0 + k, kHalfMax));
+                                           "range (±{})",
+                                           src[k], ch, j, b.col0 + k, kHalfMax));
           }
         }
         if (h.dtype == FeatureDtype::fp32) {
@@ -176,12 +182,15 @@ FeaturePacket decode_features(std::span<const std::uint8_t> bytes, const std::st
   };
   const std::size_t n = bytes.size();
   if (n < kFeatureHeaderBytes)
-    fail("header", fmt::format("truncated: {} bytes, the header alone has {}", n, kFeatureHeaderBytes));
+    fail("header",
+         fmt::format("truncated: {} bytes, the header alone has {}", n, kFeatureHeaderBytes));
   const std::uint8_t* p = bytes.data();
-  if (std::memcmp(p, kFeatureMagic, 4) != 0) fail("magic", "not a feature packet (magic is not LDEF)");
+  if (std::memcmp(p, kFeatureMagic, 4) != 0)
+    fail("magic", "not a feature packet (magic is not LDEF)");
   const auto version = get<std::uint16_t>(p + 4);
   if (version != kPacketVersion)
-    fail("version", fmt::format("version {} is not supported (expected {})", version, kPacketVersion));
+    fail("version",
+         fmt::format("version {} is not supported (expected {})", version, kPacketVersion));
   if (p[6] > 1) fail("dtype", fmt::format("unknown dtype code {}", p[6]));
   if (p[7] != 0) fail("flags", fmt::format("reserved flags are {} (expected 0)", p[7]));
 
@@ -208,19 +217,21 @@ FeaturePacket decode_features(std::span<const std::uint8_t> bytes, const std::st
   // count ≤ 65535² < 2^32, so 4·count fits easily in size_t.
   const std::size_t index_end = kFeatureHeaderBytes + std::size_t{4} * count;
   if (n < index_end)
-    fail("cells", fmt::format("truncated: {} bytes, the {} cell indices need {}", n, count, index_end));
+    fail("cells",
+         fmt::format("truncated: {} bytes, the {} cell indices need {}", n, count, index_end));
 
   out.cells.resize(count);
-  for (std::uint32_t k = 0; k < count; ++k) out.cells[k] = get<std::uint32_t>(p + kFeatureHeaderBytes + 4 * k);
+  for (std::uint32_t k = 0; k < count; ++k)
+    out.cells[k] = get<std::uint32_t>(p + kFeatureHeaderBytes + 4 * k);
   check_cells(out.cells, part.cells(), fail);
 
   std::size_t values = 0;
   for (std::uint32_t c : out.cells) values += static_cast<std::size_t>(part.grids(c)) * h.channels;
   const std::size_t expected = index_end + values * bytes_per_value(h.dtype);
-  if (n < expected)
-    fail("features", fmt::format("truncated: {} bytes, expected {}", n, expected));
+  if (n < expected) fail("features", fmt::format("truncated: {} bytes, expected {}", n, expected));
   if (n > expected)
-    fail("features", fmt::format("{} trailing bytes after the {} expected", n - expected, expected));
+    fail("features",
+         fmt::format("{} trailing bytes after the {} expected", n - expected, expected));
   const auto stored_crc = get<std::uint32_t>(p + kFeatureCrcOffset);
   const auto crc = packet_crc(bytes, kFeatureCrcOffset);
   if (stored_crc != crc)
@@ -241,10 +252,12 @@ FeaturePacket decode_features(std::span<const std::uint8_t> bytes, const std::st
     }
   }
   bool ok = true;  // branch-free scan; NaN and ±Inf fail it
-  for (std::size_t k = 0; k < values; ++k) ok &= std::fabs(out.values[k]) <= std::numeric_limits<float>::max();
+  for (std::size_t k = 0; k < values; ++k)
+    ok &= std::fabs(out.values[k]) <= std::numeric_limits<float>::max();
   if (!ok) {
     for (std::size_t k = 0; k < values; ++k)
-      if (!std::isfinite(out.values[k])) fail("features", fmt::format("non-finite value at position {}", k));
+      if (!std::isfinite(out.values[k]))
+        fail("features", fmt::format("non-finite value at position {}", k));
   }
   return out;
 }
@@ -255,11 +268,13 @@ void scatter_features(const FeaturePacket& packet, std::span<float> features,
   const std::string what = fmt::format("feature packet (agent {})", h.agent_id);
   const std::size_t hw = static_cast<std::size_t>(h.grid_h) * h.grid_w;
   if (features.size() != hw * h.channels)
-    throw DataError(what, "features", fmt::format("packet is C×H×W = {}×{}×{}, buffer has {} values",
-                                                  h.channels, h.grid_h, h.grid_w, features.size()));
+    throw DataError(what, "features",
+                    fmt::format("packet is C×H×W = {}×{}×{}, buffer has {} values", h.channels,
+                                h.grid_h, h.grid_w, features.size()));
   if (mask.size() != hw)
-    throw DataError(what, "mask", fmt::format("packet grid {}×{}, mask has {} values", h.grid_h,
-                                              h.grid_w, mask.size()));
+    throw DataError(
+        what, "mask",
+        fmt::format("packet grid {}×{}, mask has {} values", h.grid_h, h.grid_w, mask.size()));
   const CellPartition part(h.grid_h, h.grid_w, h.cell_h, h.cell_w);
   std::size_t expected = 0;
   for (std::uint32_t c : packet.cells) {
@@ -267,7 +282,8 @@ void scatter_features(const FeaturePacket& packet, std::span<float> features,
     expected += static_cast<std::size_t>(part.grids(c)) * h.channels;
   }
   if (packet.values.size() != expected)
-    throw DataError(what, "values", fmt::format("{} values, the cells need {}", packet.values.size(), expected));
+    throw DataError(what, "values",
+                    fmt::format("{} values, the cells need {}", packet.values.size(), expected));
   const float* src = packet.values.data();
   const std::size_t W = h.grid_w;
   for (std::uint32_t c : packet.cells) {
@@ -304,7 +320,8 @@ std::vector<std::uint8_t> encode_request(const RequestPacket& r) {
   put<std::uint16_t>(p + 28, static_cast<std::uint16_t>(r.cell_h));
   put<std::uint16_t>(p + 30, static_cast<std::uint16_t>(r.cell_w));
   put<std::uint32_t>(p + 32, static_cast<std::uint32_t>(r.cells.size()));
-  for (std::size_t k = 0; k < r.cells.size(); ++k) put<std::uint32_t>(p + kRequestHeaderBytes + 4 * k, r.cells[k]);
+  for (std::size_t k = 0; k < r.cells.size(); ++k)
+    put<std::uint32_t>(p + kRequestHeaderBytes + 4 * k, r.cells[k]);
   put<std::uint32_t>(p + kRequestCrcOffset, packet_crc(out, kRequestCrcOffset));
   return out;
 }
@@ -315,12 +332,15 @@ RequestPacket decode_request(std::span<const std::uint8_t> bytes, const std::str
   };
   const std::size_t n = bytes.size();
   if (n < kRequestHeaderBytes)
-    fail("header", fmt::format("truncated: {} bytes, the header alone has {}", n, kRequestHeaderBytes));
+    fail("header",
+         fmt::format("truncated: {} bytes, the header alone has {}", n, kRequestHeaderBytes));
   const std::uint8_t* p = bytes.data();
-  if (std::memcmp(p, kRequestMagic, 4) != 0) fail("magic", "not a request packet (magic is not LDER)");
+  if (std::memcmp(p, kRequestMagic, 4) != 0)
+    fail("magic", "not a request packet (magic is not LDER)");
   const auto version = get<std::uint16_t>(p + 4);
   if (version != kPacketVersion)
-    fail("version", fmt::format("version {} is not supported (expected {})", version, kPacketVersion));
+    fail("version",
+         fmt::format("version {} is not supported (expected {})", version, kPacketVersion));
   if (get<std::uint16_t>(p + 6) != 0) fail("reserved", "reserved field is not 0");
   RequestPacket r;
   r.agent_id = get<std::int32_t>(p + 8);
@@ -346,7 +366,8 @@ RequestPacket decode_request(std::span<const std::uint8_t> bytes, const std::str
     fail("crc32", fmt::format("checksum mismatch (stored {:08x}, computed {:08x}): corrupt packet",
                               stored_crc, crc));
   r.cells.resize(count);
-  for (std::uint32_t k = 0; k < count; ++k) r.cells[k] = get<std::uint32_t>(p + kRequestHeaderBytes + 4 * k);
+  for (std::uint32_t k = 0; k < count; ++k)
+    r.cells[k] = get<std::uint32_t>(p + kRequestHeaderBytes + 4 * k);
   check_cells(r.cells, part.cells(), fail);
   return r;
 }

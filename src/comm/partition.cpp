@@ -14,7 +14,8 @@ CellPartition::CellPartition(int grid_h, int grid_w, int cell_h, int cell_w)
   if (grid_h < 1 || grid_w < 1)
     throw ConfigError("", "grid", fmt::format("grid {}x{} must be at least 1x1", grid_h, grid_w));
   if (grid_h > 65535 || grid_w > 65535)
-    throw ConfigError("", "grid", fmt::format("grid {}x{} exceeds 65535 on a side", grid_h, grid_w));
+    throw ConfigError("", "grid",
+                      fmt::format("grid {}x{} exceeds 65535 on a side", grid_h, grid_w));
   if (cell_h < 1 || cell_w < 1 || cell_h > 65535 || cell_w > 65535)
     throw ConfigError("", "sharing.cell",
                       fmt::format("cell {}x{} must be between 1 and 65535 grids", cell_h, cell_w));
@@ -31,9 +32,9 @@ CellPartition::Bounds CellPartition::bounds(std::uint32_t c) const {
 void check_unit_map(std::span<const float> map, int grid_h, int grid_w, const std::string& what) {
   const std::size_t n = static_cast<std::size_t>(grid_h) * grid_w;
   if (map.size() != n)
-    throw DataError(what, "size",
-                    fmt::format("has {} values, expected H×W = {}×{} = {}", map.size(), grid_h,
-                                grid_w, n));
+    throw DataError(
+        what, "size",
+        fmt::format("has {} values, expected H×W = {}×{} = {}", map.size(), grid_h, grid_w, n));
   // Branch-free scan (vectorises); find the culprit only when something is wrong.
   bool ok = true;
   for (std::size_t k = 0; k < n; ++k) ok &= (map[k] >= 0.0f) & (map[k] <= 1.0f);  // NaN: false
@@ -86,11 +87,13 @@ std::vector<double> cell_sums(std::span<const float> map, const CellPartition& p
   return u;
 }
 
-std::vector<std::uint8_t> grid_mask(std::span<const std::uint32_t> cells, const CellPartition& part) {
+std::vector<std::uint8_t> grid_mask(std::span<const std::uint32_t> cells,
+                                    const CellPartition& part) {
   std::vector<std::uint8_t> mask(static_cast<std::size_t>(part.grid_h()) * part.grid_w(), 0);
   for (std::uint32_t c : cells) {
     if (c >= part.cells())
-      throw DataError("selection", "cells", fmt::format("cell {} is outside the {} cells", c, part.cells()));
+      throw DataError("selection", "cells",
+                      fmt::format("cell {} is outside the {} cells", c, part.cells()));
     const auto b = part.bounds(c);
     for (int j = b.row0; j < b.row1; ++j)
       std::fill_n(mask.begin() + static_cast<std::ptrdiff_t>(j) * part.grid_w() + b.col0,

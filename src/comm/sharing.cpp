@@ -25,9 +25,11 @@ double budget_seconds(const SharingOptions& o) { return o.budget_ms / 1000.0; }
 
 void check_inputs(const SharingInputs& in) {
   if (in.channels < 1 || in.channels > 65535)
-    throw DataError("sharing inputs", "channels", fmt::format("{} is not within 1..65535", in.channels));
+    throw DataError("sharing inputs", "channels",
+                    fmt::format("{} is not within 1..65535", in.channels));
   if (in.grid_h < 1 || in.grid_w < 1)
-    throw DataError("sharing inputs", "grid", fmt::format("grid {}x{} is empty", in.grid_h, in.grid_w));
+    throw DataError("sharing inputs", "grid",
+                    fmt::format("grid {}x{} is empty", in.grid_h, in.grid_w));
   check_unit_map(in.ego_utility, in.grid_h, in.grid_w, "sharing inputs: ego utility D_ego");
   std::set<int> ids;
   const std::size_t chw = static_cast<std::size_t>(in.channels) * in.grid_h * in.grid_w;
@@ -39,8 +41,9 @@ void check_inputs(const SharingInputs& in) {
       throw DataError(what, "rate_bps", fmt::format("rate {} must be finite and > 0", c.rate_bps));
     check_unit_map(c.utility, in.grid_h, in.grid_w, what + " utility D_i");
     if (!c.features.empty() && c.features.size() != chw)
-      throw DataError(what, "features", fmt::format("{} values, expected C×H×W = {}×{}×{}",
-                                                    c.features.size(), in.channels, in.grid_h, in.grid_w));
+      throw DataError(what, "features",
+                      fmt::format("{} values, expected C×H×W = {}×{}×{}", c.features.size(),
+                                  in.channels, in.grid_h, in.grid_w));
   }
 }
 
@@ -92,7 +95,8 @@ struct Planner {
       r.cavs[k].agent_id = in.cavs[k].agent_id;
       r.cavs[k].rate_bps = in.cavs[k].rate_bps;
     }
-    for (std::size_t idx : sol.chosen) r.cavs[inst.items[idx].owner].cells.push_back(inst.items[idx].group);
+    for (std::size_t idx : sol.chosen)
+      r.cavs[inst.items[idx].owner].cells.push_back(inst.items[idx].group);
     std::vector<double> best_sent(part.cells(), -1.0);
     std::vector<std::uint64_t> charged(K, 0);
     for (std::size_t k = 0; k < K; ++k) {
@@ -104,8 +108,10 @@ struct Planner {
       }
       charged[k] = s.packet_bytes + (opt.count_requests_in_budget ? s.request_bytes : 0);
       if (charged[k] != sol.owner_bytes[k])
-        throw Error(fmt::format("internal: planner charged {} bytes to agent {} but its packets "
-                                "have {}", sol.owner_bytes[k], s.agent_id, charged[k]));
+        throw Error(
+            fmt::format("internal: planner charged {} bytes to agent {} but its packets "
+                        "have {}",
+                        sol.owner_bytes[k], s.agent_id, charged[k]));
       s.latency_s = charged[k] > 0 ? inst.seconds(static_cast<std::uint32_t>(k), charged[k]) : 0.0;
       for (std::uint32_t c : s.cells) {
         s.utility += util[k][c];
@@ -171,7 +177,8 @@ class Where2commPolicy final : public SelectionPolicy {
         const auto b = p.part.bounds(c);
         float m = 0.0f;
         for (int j = b.row0; j < b.row1; ++j)
-          for (int q = b.col0; q < b.col1; ++q) m = std::max(m, smooth[static_cast<std::size_t>(j) * in.grid_w + q]);
+          for (int q = b.col0; q < b.col1; ++q)
+            m = std::max(m, smooth[static_cast<std::size_t>(j) * in.grid_w + q]);
         if (m > opt.where2comm_threshold) {
           p.add(k, c);
           score.push_back(m);
@@ -182,7 +189,8 @@ class Where2commPolicy final : public SelectionPolicy {
     auto order = p.identity_order();
     std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
       if (score[a] != score[b]) return score[a] > score[b];
-      if (p.inst.items[a].group != p.inst.items[b].group) return p.inst.items[a].group < p.inst.items[b].group;
+      if (p.inst.items[a].group != p.inst.items[b].group)
+        return p.inst.items[a].group < p.inst.items[b].group;
       return p.inst.items[a].owner < p.inst.items[b].owner;
     });
     return p.finish(name(), take_in_order(p.inst, order, /*exclusive_groups=*/false));
@@ -225,17 +233,21 @@ class AllPolicy final : public SelectionPolicy {
 void validate(const SharingOptions& o) {
   const auto names = policy_names();
   if (std::find(names.begin(), names.end(), o.policy) == names.end())
-    throw ConfigError("", "sharing.policy",
-                      fmt::format("unknown policy '{}' (greedy, random, where2comm, full, all)", o.policy));
+    throw ConfigError(
+        "", "sharing.policy",
+        fmt::format("unknown policy '{}' (greedy, random, where2comm, full, all)", o.policy));
   if (std::isnan(o.budget_ms) || o.budget_ms < 0)
-    throw ConfigError("", "sharing.budget_ms", fmt::format("{} must be >= 0 (inf: no budget)", o.budget_ms));
+    throw ConfigError("", "sharing.budget_ms",
+                      fmt::format("{} must be >= 0 (inf: no budget)", o.budget_ms));
   if (o.cell_h < 1 || o.cell_w < 1 || o.cell_h > 65535 || o.cell_w > 65535)
-    throw ConfigError("", "sharing.cell", fmt::format("cell {}x{} must be within 1..65535", o.cell_h, o.cell_w));
+    throw ConfigError("", "sharing.cell",
+                      fmt::format("cell {}x{} must be within 1..65535", o.cell_h, o.cell_w));
   if (o.where2comm_kernel < 1 || o.where2comm_kernel % 2 == 0 || o.where2comm_kernel > 63)
     throw ConfigError("", "sharing.where2comm_kernel",
                       fmt::format("{} must be an odd size in 1..63", o.where2comm_kernel));
   if (!(std::isfinite(o.where2comm_sigma) && o.where2comm_sigma > 0))
-    throw ConfigError("", "sharing.where2comm_sigma", fmt::format("{} must be > 0", o.where2comm_sigma));
+    throw ConfigError("", "sharing.where2comm_sigma",
+                      fmt::format("{} must be > 0", o.where2comm_sigma));
   if (!(o.where2comm_threshold >= 0 && o.where2comm_threshold < 1))
     throw ConfigError("", "sharing.where2comm_threshold",
                       fmt::format("{} must be in [0, 1)", o.where2comm_threshold));
@@ -247,10 +259,13 @@ std::unique_ptr<SelectionPolicy> make_policy(std::string_view name) {
   if (name == "where2comm") return std::make_unique<Where2commPolicy>();
   if (name == "full") return std::make_unique<FullPolicy>();
   if (name == "all") return std::make_unique<AllPolicy>();
-  throw UsageError(fmt::format("unknown sharing policy '{}' (greedy, random, where2comm, full, all)", name));
+  throw UsageError(
+      fmt::format("unknown sharing policy '{}' (greedy, random, where2comm, full, all)", name));
 }
 
-std::vector<std::string> policy_names() { return {"greedy", "random", "where2comm", "full", "all"}; }
+std::vector<std::string> policy_names() {
+  return {"greedy", "random", "where2comm", "full", "all"};
+}
 
 SelectionResult select_features(const SharingInputs& inputs, const SharingOptions& options) {
   validate(options);
@@ -268,20 +283,23 @@ MckpInstance build_instance(const SharingInputs& inputs, const SharingOptions& o
   return p.inst;
 }
 
-std::vector<std::vector<double>> cav_cell_utilities(const SharingInputs& in, const CellPartition& part) {
+std::vector<std::vector<double>> cav_cell_utilities(const SharingInputs& in,
+                                                    const CellPartition& part) {
   std::vector<std::vector<double>> u;
   u.reserve(in.cavs.size());
   for (const auto& c : in.cavs) u.push_back(cell_gap_utilities(c.utility, in.ego_utility, part));
   return u;
 }
 
-std::vector<float> where2comm_smooth(std::span<const float> map, int H, int W, int kernel, double sigma) {
+std::vector<float> where2comm_smooth(std::span<const float> map, int H, int W, int kernel,
+                                     double sigma) {
   if (map.size() != static_cast<std::size_t>(H) * W)
     throw DataError("where2comm", "confidence", "map size is not H×W");
   const int r = kernel / 2;
   // The kernel exp(−(x²+y²)/2σ²)/(2πσ) is separable: two 1-D passes, then the constant.
   std::vector<float> g(kernel);
-  for (int t = -r; t <= r; ++t) g[t + r] = static_cast<float>(std::exp(-(t * t) / (2.0 * sigma * sigma)));
+  for (int t = -r; t <= r; ++t)
+    g[t + r] = static_cast<float>(std::exp(-(t * t) / (2.0 * sigma * sigma)));
   const float scale = static_cast<float>(1.0 / (2.0 * std::numbers::pi * sigma));
   std::vector<float> tmp(map.size(), 0.0f), out(map.size(), 0.0f);
   for (int j = 0; j < H; ++j) {
@@ -319,19 +337,20 @@ SharedFrame share_features(const SharingInputs& inputs, const SharingOptions& op
     rc.mask.assign(hw, 0);
     if (!plan.cells.empty()) {
       if (cav.features.empty())
-        throw DataError(fmt::format("sharing inputs: cavs[{}] (agent {})", k, cav.agent_id), "features",
-                        "no features given for a CAV that has cells to send");
+        throw DataError(fmt::format("sharing inputs: cavs[{}] (agent {})", k, cav.agent_id),
+                        "features", "no features given for a CAV that has cells to send");
       // Learner → CAV: the request; the CAV answers exactly the cells it was asked for.
-      const auto request_bytes = encode_request({cav.agent_id, inputs.frame_key, inputs.grid_h,
-                                                 inputs.grid_w, part.cell_h(), part.cell_w(), plan.cells});
+      const auto request_bytes =
+          encode_request({cav.agent_id, inputs.frame_key, inputs.grid_h, inputs.grid_w,
+                          part.cell_h(), part.cell_w(), plan.cells});
       const RequestPacket request = decode_request(request_bytes);
-      const PacketHeader header{cav.agent_id, inputs.frame_key, inputs.grid_h, inputs.grid_w,
-                                inputs.channels, part.cell_h(), part.cell_w(), options.dtype};
+      const PacketHeader header{cav.agent_id,    inputs.frame_key, inputs.grid_h, inputs.grid_w,
+                                inputs.channels, part.cell_h(),    part.cell_w(), options.dtype};
       const auto packet = encode_features(header, cav.features, request.cells);
       if (packet.size() != plan.packet_bytes || request_bytes.size() != plan.request_bytes)
         throw Error(fmt::format("internal: agent {} packets have {} + {} bytes, the plan {} + {}",
-                                cav.agent_id, packet.size(), request_bytes.size(), plan.packet_bytes,
-                                plan.request_bytes));
+                                cav.agent_id, packet.size(), request_bytes.size(),
+                                plan.packet_bytes, plan.request_bytes));
       // CAV → learner.
       const FeaturePacket received = decode_features(packet);
       scatter_features(received, rc.features, rc.mask);

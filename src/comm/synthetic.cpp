@@ -42,8 +42,10 @@ struct Blob {
 void render(std::vector<float>& map, int H, int W, const std::vector<Blob>& blobs, double sigma) {
   const int r = static_cast<int>(std::ceil(3.0 * sigma));
   for (const Blob& b : blobs) {
-    const int j0 = std::max(0, static_cast<int>(b.row) - r), j1 = std::min(H - 1, static_cast<int>(b.row) + r);
-    const int k0 = std::max(0, static_cast<int>(b.col) - r), k1 = std::min(W - 1, static_cast<int>(b.col) + r);
+    const int j0 = std::max(0, static_cast<int>(b.row) - r),
+              j1 = std::min(H - 1, static_cast<int>(b.row) + r);
+    const int k0 = std::max(0, static_cast<int>(b.col) - r),
+              k1 = std::min(W - 1, static_cast<int>(b.col) + r);
     for (int j = j0; j <= j1; ++j)
       for (int k = k0; k <= k1; ++k) {
         const double dr = j + 0.5 - b.row, dc = k + 0.5 - b.col;
@@ -101,7 +103,9 @@ SyntheticScene make_synthetic_scene(const SyntheticOptions& o, std::uint64_t see
     for (int tries = 0; tries < 1000; ++tries) {
       p = {rng.uniform(0, H), rng.uniform(0, W)};
       const double d = std::hypot(p.row - H / 2.0, p.col - W / 2.0) * o.res_m;
-      if ((d >= o.min_cav_distance_m || o.min_cav_distance_m > half_diag_m) && d <= o.max_cav_distance_m) break;
+      if ((d >= o.min_cav_distance_m || o.min_cav_distance_m > half_diag_m) &&
+          d <= o.max_cav_distance_m)
+        break;
     }
     agents.push_back(p);
   }
@@ -110,7 +114,8 @@ SyntheticScene make_synthetic_scene(const SyntheticOptions& o, std::uint64_t see
   std::vector<Pos> objects;
   for (int i = 0; i < n_objects; ++i) objects.push_back({rng.uniform(0, H), rng.uniform(0, W)});
 
-  std::vector<std::vector<float>> maps(agents.size(), std::vector<float>(static_cast<std::size_t>(H) * W, 0.0f));
+  std::vector<std::vector<float>> maps(agents.size(),
+                                       std::vector<float>(static_cast<std::size_t>(H) * W, 0.0f));
   for (std::size_t a = 0; a < agents.size(); ++a) {
     std::vector<Blob> blobs;
     auto in_range = [&](const Pos& p) {
@@ -138,7 +143,8 @@ SyntheticScene make_synthetic_scene(const SyntheticOptions& o, std::uint64_t see
     LinkState l;
     l.agent_id = k + 1;
     l.distance_m = d;
-    l.fading_gain = o.channel.rayleigh_fading ? rayleigh_fading_gain(seed, s.frame_key, l.agent_id) : 1.0;
+    l.fading_gain =
+        o.channel.rayleigh_fading ? rayleigh_fading_gain(seed, s.frame_key, l.agent_id) : 1.0;
     l.rate_bps = shannon_rate_bps(d, l.fading_gain, o.channel);
     s.links.push_back(l);
   }

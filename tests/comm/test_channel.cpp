@@ -107,8 +107,10 @@ TEST(Channel, LinksFromPoses) {
   ASSERT_EQ(faded.size(), 2u);
   for (int k = 0; k < 2; ++k) {
     EXPECT_EQ(faded[k].rate_bps, again[k].rate_bps);
-    EXPECT_EQ(faded[k].fading_gain, lc::rayleigh_fading_gain(5, lc::frame_key(f), faded[k].agent_id));
-    EXPECT_DOUBLE_EQ(faded[k].rate_bps, lc::shannon_rate_bps(faded[k].distance_m, faded[k].fading_gain, o));
+    EXPECT_EQ(faded[k].fading_gain,
+              lc::rayleigh_fading_gain(5, lc::frame_key(f), faded[k].agent_id));
+    EXPECT_DOUBLE_EQ(faded[k].rate_bps,
+                     lc::shannon_rate_bps(faded[k].distance_m, faded[k].fading_gain, o));
   }
   f.index = 4;  // another frame: another draw
   EXPECT_NE(lc::frame_links(f, o)[0].fading_gain, faded[0].fading_gain);

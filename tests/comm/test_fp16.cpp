@@ -13,18 +13,18 @@ TEST(Fp16, KnownValues) {
   EXPECT_EQ(lc::float_to_half_bits(1.0f), 0x3c00);
   EXPECT_EQ(lc::float_to_half_bits(-2.0f), 0xc000);
   EXPECT_EQ(lc::float_to_half_bits(0.333251953125f), 0x3555);
-  EXPECT_EQ(lc::float_to_half_bits(65504.0f), 0x7bff);                  // largest finite
-  EXPECT_EQ(lc::float_to_half_bits(65519.0f), 0x7bff);                  // rounds down
-  EXPECT_EQ(lc::float_to_half_bits(65520.0f), 0x7c00);                  // tie rounds to even = Inf
+  EXPECT_EQ(lc::float_to_half_bits(65504.0f), 0x7bff);  // largest finite
+  EXPECT_EQ(lc::float_to_half_bits(65519.0f), 0x7bff);  // rounds down
+  EXPECT_EQ(lc::float_to_half_bits(65520.0f), 0x7c00);  // tie rounds to even = Inf
   EXPECT_EQ(lc::float_to_half_bits(INFINITY), 0x7c00);
   EXPECT_EQ(lc::float_to_half_bits(-INFINITY), 0xfc00);
-  EXPECT_EQ(lc::float_to_half_bits(std::ldexp(1.0f, -14)), 0x0400);     // smallest normal
-  EXPECT_EQ(lc::float_to_half_bits(std::ldexp(1.0f, -24)), 0x0001);     // smallest subnormal
-  EXPECT_EQ(lc::float_to_half_bits(std::ldexp(1.0f, -25)), 0x0000);     // tie: to even (0)
-  EXPECT_EQ(lc::float_to_half_bits(std::ldexp(3.0f, -25)), 0x0002);     // 1.5 ulp: tie to even (2)
+  EXPECT_EQ(lc::float_to_half_bits(std::ldexp(1.0f, -14)), 0x0400);  // smallest normal
+  EXPECT_EQ(lc::float_to_half_bits(std::ldexp(1.0f, -24)), 0x0001);  // smallest subnormal
+  EXPECT_EQ(lc::float_to_half_bits(std::ldexp(1.0f, -25)), 0x0000);  // tie: to even (0)
+  EXPECT_EQ(lc::float_to_half_bits(std::ldexp(3.0f, -25)), 0x0002);  // 1.5 ulp: tie to even (2)
   EXPECT_EQ(lc::float_to_half_bits(std::ldexp(1.0f, -26)), 0x0000);
-  EXPECT_EQ(lc::float_to_half_bits(1.0f + std::ldexp(1.0f, -11)), 0x3c00);       // tie: even
-  EXPECT_EQ(lc::float_to_half_bits(1.0f + std::ldexp(3.0f, -11)), 0x3c02);       // tie: even (up)
+  EXPECT_EQ(lc::float_to_half_bits(1.0f + std::ldexp(1.0f, -11)), 0x3c00);  // tie: even
+  EXPECT_EQ(lc::float_to_half_bits(1.0f + std::ldexp(3.0f, -11)), 0x3c02);  // tie: even (up)
   EXPECT_EQ(lc::float_to_half_bits(1.0f + std::ldexp(1.0f, -11) + std::ldexp(1.0f, -20)), 0x3c01);
   const std::uint16_t nan = lc::float_to_half_bits(std::nanf(""));
   EXPECT_EQ(nan & 0x7c00, 0x7c00);

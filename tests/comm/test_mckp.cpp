@@ -71,14 +71,16 @@ double brute_force(const lc::MckpInstance& inst) {
 // minimum lies at λ = 0 or a breakpoint (v_i/c_i or (v_i − v_j)/(c_i − c_j) within a group).
 double lp_by_duality(const lc::MckpInstance& inst, double capacity) {
   std::vector<std::vector<std::pair<double, double>>> g(inst.groups);
-  for (const auto& it : inst.items) g[it.group].emplace_back(inst.seconds(it.owner, it.bytes), it.value);
+  for (const auto& it : inst.items)
+    g[it.group].emplace_back(inst.seconds(it.owner, it.bytes), it.value);
   std::vector<double> lambdas{0.0};
   for (const auto& items : g)
     for (std::size_t a = 0; a < items.size(); ++a) {
       lambdas.push_back(items[a].second / items[a].first);
       for (std::size_t b = 0; b < a; ++b)
         if (items[a].first != items[b].first)
-          lambdas.push_back((items[a].second - items[b].second) / (items[a].first - items[b].first));
+          lambdas.push_back((items[a].second - items[b].second) /
+                            (items[a].first - items[b].first));
     }
   double best = INFINITY;
   for (double l : lambdas) {

@@ -53,7 +53,8 @@ void fix_crc(std::vector<std::uint8_t>& b, std::size_t crc_offset) {
 
 template <typename T>
 void poke(std::vector<std::uint8_t>& b, std::size_t off, T v) {
-  for (std::size_t k = 0; k < sizeof(T); ++k) b[off + k] = static_cast<std::uint8_t>(static_cast<std::uint64_t>(v) >> (8 * k));
+  for (std::size_t k = 0; k < sizeof(T); ++k)
+    b[off + k] = static_cast<std::uint8_t>(static_cast<std::uint64_t>(v) >> (8 * k));
 }
 
 }  // namespace
@@ -77,8 +78,9 @@ TEST(Packet, SizeIsHeaderPlusExactPerCellCost) {
 }
 
 TEST(Packet, RoundTripFp32IsExact) {
-  for (auto [C, H, W, a] : {std::array{3, 10, 9, 4}, std::array{1, 1, 1, 4}, std::array{5, 17, 16, 4},
-                            std::array{2, 8, 8, 1}, std::array{4, 6, 7, 8}}) {
+  for (auto [C, H, W, a] :
+       {std::array{3, 10, 9, 4}, std::array{1, 1, 1, 4}, std::array{5, 17, 16, 4},
+        std::array{2, 8, 8, 1}, std::array{4, 6, 7, 8}}) {
     const auto hd = header(C, H, W, a, lc::FeatureDtype::fp32);
     const lc::CellPartition p(H, W, a, a);
     const auto f = random_features(C, H, W, 7 + H);
@@ -95,7 +97,8 @@ TEST(Packet, RoundTripFp32IsExact) {
     for (int c = 0; c < C; ++c)
       for (int g = 0; g < H * W; ++g) {
         const std::size_t i = static_cast<std::size_t>(c) * H * W + g;
-        ASSERT_EQ(out[i], expect_mask[g] ? f[i] : 0.0f) << "channel " << c << " grid " << g;  // bit-exact
+        ASSERT_EQ(out[i], expect_mask[g] ? f[i] : 0.0f)
+            << "channel " << c << " grid " << g;  // bit-exact
       }
   }
 }
@@ -105,8 +108,8 @@ TEST(Packet, RoundTripFp16WithinHalfUlp) {
   const auto hd = header(C, H, W, 4, lc::FeatureDtype::fp16);
   const lc::CellPartition p(H, W, 4, 4);
   auto f = random_features(C, H, W, 5);
-  f[0] = 1e-6f;     // fp16 subnormal
-  f[1] = -65504.0f; // largest magnitude
+  f[0] = 1e-6f;      // fp16 subnormal
+  f[1] = -65504.0f;  // largest magnitude
   f[2] = 0.0f;
   std::vector<std::uint32_t> cells(p.cells());
   for (std::uint32_t k = 0; k < p.cells(); ++k) cells[k] = k;
@@ -156,7 +159,8 @@ TEST(Packet, EncodeRejectsBadInput) {
 TEST(Packet, EveryTruncationIsADataError) {
   const auto hd = header(3, 9, 10, 4, lc::FeatureDtype::fp16);
   const lc::CellPartition p(9, 10, 4, 4);
-  const auto bytes = lc::encode_features(hd, random_features(3, 9, 10, 2), random_cells(p.cells(), 0.6, 1));
+  const auto bytes =
+      lc::encode_features(hd, random_features(3, 9, 10, 2), random_cells(p.cells(), 0.6, 1));
   for (std::size_t n = 0; n < bytes.size(); ++n) {
     const std::vector<std::uint8_t> cut(bytes.begin(), bytes.begin() + n);
     EXPECT_THROW((void)lc::decode_features(cut), lde::DataError) << n;
@@ -172,7 +176,8 @@ TEST(Packet, RandomCorruptionIsAlwaysDetected) {
   for (auto dt : {lc::FeatureDtype::fp32, lc::FeatureDtype::fp16}) {
     const auto hd = header(4, 12, 12, 4, dt);
     const lc::CellPartition p(12, 12, 4, 4);
-    const auto bytes = lc::encode_features(hd, random_features(4, 12, 12, 3), random_cells(p.cells(), 0.5, 4));
+    const auto bytes =
+        lc::encode_features(hd, random_features(4, 12, 12, 3), random_cells(p.cells(), 0.5, 4));
     std::uniform_int_distribution<std::size_t> pos(0, bytes.size() - 1);
     std::uniform_int_distribution<int> nflip(1, 8), val(1, 255);
     for (int it = 0; it < 3000; ++it) {
@@ -202,23 +207,29 @@ TEST(Packet, BoundsChecksHoldEvenWithAValidChecksum) {
       EXPECT_EQ(e.field(), field) << e.what();
     }
   };
-  expect_bad([](auto& b) { poke<std::uint32_t>(b, 36, 10); }, "count");           // > 9 cells
+  expect_bad([](auto& b) { poke<std::uint32_t>(b, 36, 10); }, "count");  // > 9 cells
   expect_bad([](auto& b) { poke<std::uint32_t>(b, 36, 0xffffffffu); }, "count");
-  expect_bad([](auto& b) { poke<std::uint32_t>(b, 36, 2); }, "features");         // trailing bytes
+  expect_bad([](auto& b) { poke<std::uint32_t>(b, 36, 2); }, "features");  // trailing bytes
   expect_bad([](auto& b) { poke<std::uint32_t>(b, 36, 4); }, "cells");  // 4th index = feature bits
   expect_bad([](auto& b) { poke<std::uint32_t>(b, 20, 0); }, "grid");
   expect_bad([](auto& b) { poke<std::uint32_t>(b, 24, 70000); }, "grid");
   expect_bad([](auto& b) { poke<std::uint32_t>(b, 28, 0); }, "channels");
-  expect_bad([](auto& b) { poke<std::uint32_t>(b, 28, 3); }, "features");         // size no longer matches
+  expect_bad([](auto& b) { poke<std::uint32_t>(b, 28, 3); }, "features");  // size no longer matches
   expect_bad([](auto& b) { poke<std::uint16_t>(b, 32, 0); }, "cell");
-  expect_bad([](auto& b) { poke<std::uint16_t>(b, 32, 2); }, "features");  // 2×4 cells: blocks smaller
+  expect_bad([](auto& b) { poke<std::uint16_t>(b, 32, 2); },
+             "features");  // 2×4 cells: blocks smaller
   expect_bad([](auto& b) { b[6] = 7; }, "dtype");
   expect_bad([](auto& b) { b[7] = 1; }, "flags");
   expect_bad([](auto& b) { poke<std::uint16_t>(b, 4, 2); }, "version");
   expect_bad([](auto& b) { b[0] = 'X'; }, "magic");
-  expect_bad([](auto& b) { poke<std::uint32_t>(b, 44 + 4, 0); }, "cells");        // not ascending
-  expect_bad([](auto& b) { poke<std::uint32_t>(b, 44 + 8, 9); }, "cells");        // out of range
-  expect_bad([](auto& b) { const std::uint32_t nan = 0x7fc00000u; std::memcpy(&b[44 + 12], &nan, 4); }, "features");
+  expect_bad([](auto& b) { poke<std::uint32_t>(b, 44 + 4, 0); }, "cells");  // not ascending
+  expect_bad([](auto& b) { poke<std::uint32_t>(b, 44 + 8, 9); }, "cells");  // out of range
+  expect_bad(
+      [](auto& b) {
+        const std::uint32_t nan = 0x7fc00000u;
+        std::memcpy(&b[44 + 12], &nan, 4);
+      },
+      "features");
 }
 
 TEST(Packet, ArbitraryBytesNeverCrash) {
@@ -277,7 +288,8 @@ TEST(Packet, RequestRoundTripAndCorruption) {
 
 TEST(Packet, ScatterChecksBufferShapes) {
   const auto hd = header(2, 4, 4, 2, lc::FeatureDtype::fp32);
-  const auto pk = lc::decode_features(lc::encode_features(hd, random_features(2, 4, 4, 1), std::vector<std::uint32_t>{1}));
+  const auto pk = lc::decode_features(
+      lc::encode_features(hd, random_features(2, 4, 4, 1), std::vector<std::uint32_t>{1}));
   std::vector<float> f(2 * 16);
   std::vector<std::uint8_t> m(16);
   EXPECT_NO_THROW(lc::scatter_features(pk, f, m));

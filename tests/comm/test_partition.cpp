@@ -51,8 +51,9 @@ TEST(Partition, GapIsEquationFour) {
 TEST(Partition, CellUtilitiesMatchReference) {
   std::mt19937 gen(3);
   std::uniform_real_distribution<float> u(0.0f, 1.0f);
-  for (auto [H, W, a, b] : {std::array{10, 9, 4, 4}, std::array{16, 16, 4, 4}, std::array{7, 13, 3, 5},
-                            std::array{5, 5, 1, 1}, std::array{6, 6, 8, 8}}) {
+  for (auto [H, W, a, b] :
+       {std::array{10, 9, 4, 4}, std::array{16, 16, 4, 4}, std::array{7, 13, 3, 5},
+        std::array{5, 5, 1, 1}, std::array{6, 6, 8, 8}}) {
     const lc::CellPartition p(H, W, a, b);
     std::vector<float> cav(H * W), ego(H * W);
     for (auto& v : cav) v = u(gen);
@@ -61,9 +62,11 @@ TEST(Partition, CellUtilitiesMatchReference) {
     std::vector<double> ref(p.cells(), 0.0);
     for (int j = 0; j < H; ++j)
       for (int k = 0; k < W; ++k)
-        ref[(j / a) * p.cols() + k / b] += std::max(0.0, double(cav[j * W + k]) - double(ego[j * W + k]));
+        ref[(j / a) * p.cols() + k / b] +=
+            std::max(0.0, double(cav[j * W + k]) - double(ego[j * W + k]));
     ASSERT_EQ(cells.size(), ref.size());
-    for (std::size_t c = 0; c < ref.size(); ++c) EXPECT_NEAR(cells[c], ref[c], 1e-5) << H << "x" << W << " cell " << c;
+    for (std::size_t c = 0; c < ref.size(); ++c)
+      EXPECT_NEAR(cells[c], ref[c], 1e-5) << H << "x" << W << " cell " << c;
     std::vector<float> gap(H * W);
     lc::utility_gap(cav, ego, gap);
     const auto sums = lc::cell_sums(gap, p);

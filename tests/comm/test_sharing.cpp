@@ -101,7 +101,8 @@ TEST(Sharing, ExclusiveCellsAndNoZeroUtility) {
           }
           EXPECT_TRUE(std::is_sorted(r.cavs[k].cells.begin(), r.cavs[k].cells.end()));
         }
-        for (std::uint32_t c = 0; c < part.cells(); ++c) EXPECT_LE(owners[c], 1) << policy << " cell " << c;
+        for (std::uint32_t c = 0; c < part.cells(); ++c)
+          EXPECT_LE(owners[c], 1) << policy << " cell " << c;
       }
     }
   }
@@ -156,7 +157,8 @@ TEST(Sharing, GreedyIsExactForOneCavWithEqualCells) {
     const auto inst = lc::build_instance(in, o);
     EXPECT_NEAR(r.utility_captured, lc::exact_mckp(inst).value, 1e-9) << it;
     o.policy = "random";
-    for (std::uint64_t s = 0; s < 5; ++s) {  // here greedy is optimal, so it beats every random draw
+    for (std::uint64_t s = 0; s < 5;
+         ++s) {  // here greedy is optimal, so it beats every random draw
       o.seed = s;
       EXPECT_GE(r.utility_captured + 1e-12, lc::select_features(in, o).utility_captured);
     }
@@ -187,7 +189,8 @@ TEST(Sharing, GreedyBeatsRandomInTheAggregate) {
     ++n;
   }
   EXPECT_GT(greedy_sum, random_pos_sum);
-  EXPECT_GT(random_pos_sum, random_sum);  // drawing among useful cells only is the stronger baseline
+  EXPECT_GT(random_pos_sum,
+            random_sum);  // drawing among useful cells only is the stronger baseline
   EXPECT_GT(greedy_sum, 1.3 * random_pos_sum);
   EXPECT_GE(wins, n * 9 / 10);
 }
@@ -261,7 +264,8 @@ TEST(Sharing, Where2commSendsConfidentCellsMostConfidentFirst) {
   EXPECT_LE(r.latency_used_s, o.budget_ms / 1e3);
   o.where2comm_threshold = 0.5;
   o.budget_ms = INFINITY;
-  EXPECT_EQ(lc::select_features(in, o).cavs[0].cells, (std::vector<std::uint32_t>{}));  // 0.9/(2π) < 0.5
+  EXPECT_EQ(lc::select_features(in, o).cavs[0].cells,
+            (std::vector<std::uint32_t>{}));  // 0.9/(2π) < 0.5
 }
 
 TEST(Sharing, AllSendsEverythingFromEveryone) {
@@ -299,7 +303,8 @@ TEST(Sharing, ZeroBudgetSendsNothing) {
     EXPECT_EQ(shared.selection.request_bytes, 0u);
     EXPECT_EQ(shared.selection.latency_used_s, 0.0);
     for (const auto& rc : shared.received)
-      EXPECT_TRUE(std::all_of(rc.features.begin(), rc.features.end(), [](float v) { return v == 0.0f; }));
+      EXPECT_TRUE(
+          std::all_of(rc.features.begin(), rc.features.end(), [](float v) { return v == 0.0f; }));
   }
 }
 
@@ -322,7 +327,9 @@ TEST(Sharing, RoundTripDeliversTheSelectedFeatures) {
         ASSERT_EQ(rc.features[c * hw + g], mask[g] ? in.cavs[k].features[c * hw + g] : 0.0f);
     total_cells += shared.selection.cavs[k].cells.size();
     EXPECT_EQ(shared.selection.cavs[k].request_bytes,
-              shared.selection.cavs[k].cells.empty() ? 0 : 40 + 4 * shared.selection.cavs[k].cells.size());
+              shared.selection.cavs[k].cells.empty()
+                  ? 0
+                  : 40 + 4 * shared.selection.cavs[k].cells.size());
   }
   EXPECT_GT(total_cells, 0u);
   EXPECT_EQ(shared.selection.cells_sent, total_cells);
@@ -423,7 +430,8 @@ TEST(Sharing, SyntheticScenesAreDeterministicAndSparse) {
   lc::SyntheticOptions o;
   o.grid_h = o.grid_w = 128;
   o.cavs = 3;
-  const auto a = lc::make_synthetic_scene(o, 5), b = lc::make_synthetic_scene(o, 5), c = lc::make_synthetic_scene(o, 6);
+  const auto a = lc::make_synthetic_scene(o, 5), b = lc::make_synthetic_scene(o, 5),
+             c = lc::make_synthetic_scene(o, 6);
   EXPECT_EQ(a.cav_utility, b.cav_utility);
   EXPECT_EQ(a.ego_utility, b.ego_utility);
   EXPECT_NE(a.cav_utility, c.cav_utility);

@@ -13,17 +13,17 @@ namespace lde::comm {
 
 /// Parameters of eq. (3). OFDMA: every CAV gets its own band B (no interference between CAVs).
 struct ChannelOptions {
-  double bandwidth_hz = 20e6;          // B, paper §V-A (20 MHz per CAV)
-  double tx_power_w = 5.0;             // p_i, paper §V-A (5 W)
-  double path_loss_exponent = 2.3;     // α, paper §V-A
-  double noise_power_dbm = -120.0;     // n0, paper §V-A (−120 dBm = 1e-15 W)
+  double bandwidth_hz = 20e6;       // B, paper §V-A (20 MHz per CAV)
+  double tx_power_w = 5.0;          // p_i, paper §V-A (5 W)
+  double path_loss_exponent = 2.3;  // α, paper §V-A
+  double noise_power_dbm = -120.0;  // n0, paper §V-A (−120 dBm = 1e-15 W)
   /// Distances below this are raised to it before d^-α: the far-field path-loss law only holds
   /// beyond a reference distance, and coincident poses would otherwise give an infinite rate.
   /// 1 m is below any real gap between two vehicles' roof-mounted LiDARs. Unit: metres (ours).
   double min_distance_m = 1.0;
   /// |h|² ~ Exp(1) (Rayleigh) drawn per frame and agent from `seed`; false: |h|² = 1 (no fading).
-  bool rayleigh_fading = true;         // paper §IV-B ("small-scale fading gain")
-  std::uint64_t seed = 0;              // fading seed (ours)
+  bool rayleigh_fading = true;  // paper §IV-B ("small-scale fading gain")
+  std::uint64_t seed = 0;       // fading seed (ours)
 };
 
 /// Throws ConfigError naming the field for a non-finite or out-of-range value.
@@ -45,14 +45,15 @@ void validate(const ChannelOptions& options);
 /// |h|² ~ Exp(1) drawn from (seed, frame_key, agent_id) by inversion of a SplitMix64 uniform in
 /// (0, 1): the same triple gives the same gain on every platform (no std:: distribution, whose
 /// algorithm is implementation-defined). Always > 0.
-[[nodiscard]] double rayleigh_fading_gain(std::uint64_t seed, std::uint64_t frame_key, int agent_id);
+[[nodiscard]] double rayleigh_fading_gain(std::uint64_t seed, std::uint64_t frame_key,
+                                          int agent_id);
 
 /// The state of one CAV → learner link in one frame.
 struct LinkState {
   int agent_id = 0;
-  double distance_m = 0.0;  // between the two sensor origins (3-D, world frame), before the guard
-  double fading_gain = 1.0; // |h|²
-  double rate_bps = 0.0;    // eq. (3)
+  double distance_m = 0.0;   // between the two sensor origins (3-D, world frame), before the guard
+  double fading_gain = 1.0;  // |h|²
+  double rate_bps = 0.0;     // eq. (3)
 };
 
 /// Link from the CAV at `T_world_from_cav` to the learner at `T_world_from_learner` (sensor poses).

@@ -40,10 +40,10 @@ struct MckpInstance {
 void validate(const MckpInstance& instance);
 
 struct MckpSolution {
-  std::vector<std::size_t> chosen;          // indices into items, in the order taken
-  std::vector<std::uint64_t> owner_bytes;   // per owner, fixed charge included when it sends
+  std::vector<std::size_t> chosen;         // indices into items, in the order taken
+  std::vector<std::uint64_t> owner_bytes;  // per owner, fixed charge included when it sends
   double value = 0.0;
-  double seconds = 0.0;                     // Σ_k seconds(k, owner_bytes[k]), summed in owner order
+  double seconds = 0.0;  // Σ_k seconds(k, owner_bytes[k]), summed in owner order
 };
 
 /// Latency of per-owner byte totals, summed in owner order (the one formula the budget check and
@@ -68,7 +68,8 @@ struct ExactOptions {
 /// The optimum of the instance (fixed charges included) by depth-first branch and bound over the
 /// groups, pruned with the LP bound of the remaining groups. Throws lde::Error when node_limit is
 /// exceeded (the instance is too large for an exact answer).
-[[nodiscard]] MckpSolution exact_mckp(const MckpInstance& instance, const ExactOptions& options = {});
+[[nodiscard]] MckpSolution exact_mckp(const MckpInstance& instance,
+                                      const ExactOptions& options = {});
 
 /// Upper bound on the optimum: the LP relaxation of the MCKP (0 ≤ x ≤ 1, Σ_group x ≤ 1, one
 /// knapsack) with the fixed charges dropped except the smallest one, which any non-empty solution

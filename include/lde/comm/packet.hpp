@@ -42,7 +42,9 @@ enum class FeatureDtype : std::uint8_t { fp32 = 0, fp16 = 1 };
 std::string_view to_string(FeatureDtype dtype);
 /// "fp32" | "fp16"; throws UsageError otherwise.
 FeatureDtype feature_dtype_from_string(std::string_view name);
-constexpr std::size_t bytes_per_value(FeatureDtype dtype) { return dtype == FeatureDtype::fp32 ? 4 : 2; }
+constexpr std::size_t bytes_per_value(FeatureDtype dtype) {
+  return dtype == FeatureDtype::fp32 ? 4 : 2;
+}
 
 inline constexpr std::size_t kFeatureHeaderBytes = 44;
 inline constexpr std::size_t kRequestHeaderBytes = 40;

@@ -31,7 +31,8 @@ struct CavInput {
   int agent_id = 0;
   double rate_bps = 0.0;           // R_i, eq. (3) (channel.hpp); > 0
   std::span<const float> utility;  // D_i: H×W in [0, 1], learner grid (Φ_Util of its features)
-  std::span<const float> features; // F_i: C×H×W float32, learner grid; may be empty for planning only
+  std::span<const float>
+      features;  // F_i: C×H×W float32, learner grid; may be empty for planning only
 };
 
 struct SharingInputs {
@@ -39,7 +40,7 @@ struct SharingInputs {
   int channels = 0;                    // C of the shared features (sets the packet size)
   std::span<const float> ego_utility;  // D_ego: H×W in [0, 1]
   std::vector<CavInput> cavs;
-  std::uint64_t frame_key = 0;         // channel.hpp frame_key: packet headers, random policy draw
+  std::uint64_t frame_key = 0;  // channel.hpp frame_key: packet headers, random policy draw
 };
 
 struct SharingOptions {
@@ -59,9 +60,9 @@ struct SharingOptions {
   // where2comm (Hu et al. 2022; OpenCOOD's Communication module): smooth the CAV's own
   // confidence map with a k×k Gaussian of weights exp(−r²/2σ²)/(2πσ), zero padding, and send the
   // cells whose smoothed maximum exceeds the threshold.
-  int where2comm_kernel = 5;            // k, DESIGN §8
-  double where2comm_sigma = 1.0;        // σ in grids, DESIGN §8
-  double where2comm_threshold = 0.01;   // DESIGN §8
+  int where2comm_kernel = 5;           // k, DESIGN §8
+  double where2comm_sigma = 1.0;       // σ in grids, DESIGN §8
+  double where2comm_threshold = 0.01;  // DESIGN §8
 };
 
 /// Throws ConfigError naming the key (sharing.budget_ms, sharing.cell, ...) for a bad value.
@@ -116,21 +117,22 @@ class SelectionPolicy {
 /// The MCKP of problem (5) for these inputs: group = cell, owner = CAV (input order), value =
 /// cell gap utility (> 0 only), bytes = the exact packet cost (+ request cost when counted);
 /// fixed charge = packet header (+ request header). Exposed for the gap measurements.
-[[nodiscard]] MckpInstance build_instance(const SharingInputs& inputs, const SharingOptions& options);
+[[nodiscard]] MckpInstance build_instance(const SharingInputs& inputs,
+                                          const SharingOptions& options);
 
 /// Per CAV (input order) and cell: the gap utility Σ_Ω max(D_i − D_ego, 0).
 [[nodiscard]] std::vector<std::vector<double>> cav_cell_utilities(const SharingInputs& inputs,
                                                                   const CellPartition& partition);
 
 /// The smoothed confidence where2comm thresholds (H×W): Gaussian k×k of `map`, zero padding.
-[[nodiscard]] std::vector<float> where2comm_smooth(std::span<const float> map, int grid_h, int grid_w,
-                                                   int kernel, double sigma);
+[[nodiscard]] std::vector<float> where2comm_smooth(std::span<const float> map, int grid_h,
+                                                   int grid_w, int kernel, double sigma);
 
 /// One CAV's reconstructed contribution at the learner.
 struct ReceivedCav {
   int agent_id = 0;
-  std::vector<float> features;      // C×H×W: decoded blocks, 0 elsewhere (P_i = S_i ⊙ F_i)
-  std::vector<std::uint8_t> mask;   // H×W: 1 on received grids (S_i)
+  std::vector<float> features;     // C×H×W: decoded blocks, 0 elsewhere (P_i = S_i ⊙ F_i)
+  std::vector<std::uint8_t> mask;  // H×W: 1 on received grids (S_i)
 };
 
 struct SharedFrame {
@@ -141,6 +143,7 @@ struct SharedFrame {
 /// Plans with options.policy, then for each CAV encodes its request and its feature packet
 /// (from CavInput::features, which must be C×H×W), checks the encoded sizes against the plan,
 /// decodes them and scatters into dense buffers: the learner's view after the exchange.
-[[nodiscard]] SharedFrame share_features(const SharingInputs& inputs, const SharingOptions& options);
+[[nodiscard]] SharedFrame share_features(const SharingInputs& inputs,
+                                         const SharingOptions& options);
 
 }  // namespace lde::comm

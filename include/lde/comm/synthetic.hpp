@@ -25,35 +25,36 @@
 namespace lde::comm {
 
 struct SyntheticOptions {
-  int grid_h = 256, grid_w = 256;      // the paper's 256×256 map
-  double res_m = 0.4;                  // metres per grid (paper profile)
+  int grid_h = 256, grid_w = 256;  // the paper's 256×256 map
+  double res_m = 0.4;              // metres per grid (paper profile)
   int cavs = 5;
-  int channels = 64;                   // C of the features on the wire
-  bool features = false;               // also draw C×H×W features ~ N(0, 1)
-  double objects_mean = 40.0;          // objects per (102.4 m)² (v2xsim: dense urban traffic)
-  double clutter_mean = 8.0;           // false blobs per agent per (102.4 m)²
-  double blob_sigma_m = 1.0;           // σ of an object's blob, metres (≈ a car's half width)
-  double visibility_range_m = 40.0;    // e-folding distance of the detection probability
-  double occlusion_prob = 0.3;         // chance an object is hidden from an agent
-  double sensor_range_m = 70.0;        // no utility beyond it (v2xsim LiDAR range)
+  int channels = 64;                 // C of the features on the wire
+  bool features = false;             // also draw C×H×W features ~ N(0, 1)
+  double objects_mean = 40.0;        // objects per (102.4 m)² (v2xsim: dense urban traffic)
+  double clutter_mean = 8.0;         // false blobs per agent per (102.4 m)²
+  double blob_sigma_m = 1.0;         // σ of an object's blob, metres (≈ a car's half width)
+  double visibility_range_m = 40.0;  // e-folding distance of the detection probability
+  double occlusion_prob = 0.3;       // chance an object is hidden from an agent
+  double sensor_range_m = 70.0;      // no utility beyond it (v2xsim LiDAR range)
   double min_cav_distance_m = 5.0;
-  double max_cav_distance_m = 70.0;    // CAVs within 70 m of the learner (DESIGN §5)
-  ChannelOptions channel;              // eq. (3); channel.seed is ignored, `seed` is used
+  double max_cav_distance_m = 70.0;  // CAVs within 70 m of the learner (DESIGN §5)
+  ChannelOptions channel;            // eq. (3); channel.seed is ignored, `seed` is used
 };
 
 /// Owns the buffers a SharingInputs points into.
 struct SyntheticScene {
   int grid_h = 0, grid_w = 0, channels = 0;
-  std::vector<float> ego_utility;                 // H×W
-  std::vector<std::vector<float>> cav_utility;    // per CAV, H×W
-  std::vector<std::vector<float>> cav_features;   // per CAV, C×H×W (empty unless asked for)
-  std::vector<LinkState> links;                   // per CAV
+  std::vector<float> ego_utility;                // H×W
+  std::vector<std::vector<float>> cav_utility;   // per CAV, H×W
+  std::vector<std::vector<float>> cav_features;  // per CAV, C×H×W (empty unless asked for)
+  std::vector<LinkState> links;                  // per CAV
   std::uint64_t frame_key = 0;
 
   /// Spans into this scene (keep the scene alive while the inputs are used).
   SharingInputs inputs() const;
 };
 
-[[nodiscard]] SyntheticScene make_synthetic_scene(const SyntheticOptions& options, std::uint64_t seed);
+[[nodiscard]] SyntheticScene make_synthetic_scene(const SyntheticOptions& options,
+                                                  std::uint64_t seed);
 
 }  // namespace lde::comm
