@@ -473,13 +473,18 @@ std::string safe_name(const std::string& s, const char* what) {
 
 std::vector<int> folder_ids(const core::Frame& f) {
   // OPV2V: vehicles have non-negative ids with the learner (ego) the smallest, infrastructure
-  // negative ones. Keep the agents' ids where they already obey this, else number them.
+  // negative ones. Keep the agents' ids where they already obey this, else number them (the
+  // learner 0); the `lde` map keeps the real ids.
   const auto& A = f.agents;
   bool keep_vehicles = true, keep_infra = true;
   std::set<int> seen_v, seen_i;
   for (const auto& a : A) {
     if (a.kind == core::AgentKind::vehicle) {
-      if (a.id < 0 || a.id < A[0].id || !seen_v.insert(a.id).second) keep_vehicles = false;
+      // OpenCOOD takes the first folder name in string order as the ego: the learner's id must
+      // come first both numerically and as text ("12" < "3").
+      if (a.id < 0 || a.id < A[0].id || !seen_v.insert(a.id).second ||
+          (&a != &A[0] && std::to_string(a.id) < std::to_string(A[0].id)))
+        keep_vehicles = false;
     } else if (a.id >= 0 || !seen_i.insert(a.id).second) {
       keep_infra = false;
     }
