@@ -8,6 +8,7 @@
 #include "command.hpp"
 #include "lde/core/error.hpp"
 #include "lde/data/open.hpp"
+#include "lde/sim/sim_dataset.hpp"
 #include "lde/sim/summary.hpp"
 
 namespace {
@@ -19,6 +20,8 @@ struct InfoArgs {
   std::size_t max_frames = 0;
   std::uint32_t min_points = 1;
   bool json = false;
+  int sim_sequences = 0;  // sim: specs only; 0 = the preset's default size
+  int sim_frames = 0;
 };
 
 nlohmann::ordered_json to_json(const lde::sim::SplitSummary& s) {
@@ -67,10 +70,24 @@ lde::cli::Register reg{
           ->capture_default_str()
           ->check(CLI::PositiveNumber);
       app.add_flag("--json", a->json, "Print JSON instead of text");
+      app.add_option("--sim-sequences", a->sim_sequences,
+                     "For a sim:PRESET[:SEED] spec: number of sequences (default: the preset's size)");
+      app.add_option("--sim-frames", a->sim_frames,
+                     "For a sim:PRESET[:SEED] spec: frames per sequence (default: the preset's size)");
       return [a] {
         lde::data::OpenOptions open;
         open.format = a->format;
-        const auto dataset = lde::data::open_dataset(a->data, open);
+        std::unique_ptr<lde::core::Dataset> dataset;
+        if (a->sim_sequences != 0 || a->sim_frames != 0) {
+          if (a->data.rfind("sim:", 0) != 0)
+            throw lde::UsageError("--sim-sequences / --sim-frames apply to sim:PRESET[:SEED] specs only");
+          lde::sim::SimOptions o = lde::sim::parse_sim_spec(a->data);
+          if (a->sim_sequences != 0) o.sequences = a->sim_sequences;
+          if (a->sim_frames != 0) o.frames_per_sequence = a->sim_frames;
+          dataset = std::make_unique<lde::sim::SimDataset>(o);  // validates the sizes
+        } else {
+          dataset = lde::data::open_dataset(a->data, open);
+        }
         const auto info = dataset->info();
         const std::vector<std::string> splits = a->splits.empty() ? dataset->split_names() : a->splits;
         lde::sim::SummaryOptions so;

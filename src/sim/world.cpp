@@ -30,6 +30,12 @@ constexpr double kParkedMaxWidth = 2.45;     // wider vehicles do not fit the pa
 constexpr double kParkBlockMargin = 6.0;     // no parking this far past a stop line
 constexpr double kOpenBlockProbability = 0.12;  // a block without buildings (plaza / park)
 constexpr int kMaxQueue = 4;
+constexpr double kSpeedMin = 7.0, kSpeedMax = 13.0;  // m/s per lane: 25–47 km/h urban traffic
+constexpr double kLaneHeadingSdDeg = 1.0;  // lane keeping: heading off the lane direction (σ, °)
+constexpr double kParkedHeadingSdDeg = 0.5;
+constexpr double kMinGap = 4.0;            // m between moving vehicles in a lane (at least)
+constexpr double kLearnerFromCentre = 80.0;  // the learner starts this close to the town centre
+constexpr double kRsuAheadMin = 15.0, kRsuAheadMax = 60.0;  // dair: intersection ahead (m)
 constexpr int kMaxAttempts = 25;
 
 // Material reflectivities (905 nm, diffuse).
@@ -148,7 +154,7 @@ class Builder {
     for (double c : green_roads) {
       for (int dir : {1, -1}) {
         for (int lane = 0; lane < p_.lanes_per_direction; ++lane) {
-          const double speed = rng_.uniform(7.0, 13.0);  // m/s, 25–47 km/h urban traffic
+          const double speed = rng_.uniform(kSpeedMin, kSpeedMax);
           const double lateral = side_sign(green, dir) * (lane + 0.5) * p_.lane_width_m;
           const double spacing = 100.0 / p_.moving_per_100m_lane;
           double s = lo_g + rng_.uniform(0.0, spacing);
@@ -157,8 +163,8 @@ class Builder {
             const double centre = s + 0.5 * d.l;
             if (centre + 0.5 * d.l > hi_g) break;
             add_vehicle(w, d, Motion::moving, on_road(green, c, centre, lateral),
-                        unit(green, dir) * speed, heading(green, dir));
-            s = centre + 0.5 * d.l + 4.0 + exponential(rng_, std::max(1.0, spacing - 8.5));
+                        unit(green, dir) * speed, heading(green, dir) + heading_jitter(kLaneHeadingSdDeg));
+            s = centre + 0.5 * d.l + kMinGap + exponential(rng_, std::max(1.0, spacing - 8.5));
           }
         }
       }
@@ -180,7 +186,7 @@ class Builder {
               const double rear = front - dir * d.l;
               if (has_prev && dir * (rear - prev) < 2.0) break;
               add_vehicle(w, d, Motion::queued, on_road(1 - green, c, front - dir * 0.5 * d.l, lateral),
-                          {0, 0}, heading(1 - green, dir));
+                          {0, 0}, heading(1 - green, dir) + heading_jitter(kLaneHeadingSdDeg));
               front = rear - dir * rng_.uniform(1.5, 3.0);
             }
           }
@@ -212,7 +218,7 @@ class Builder {
               const double centre = s + 0.5 * kParkSlack + 0.5 * d.l;
               if (centre + 0.5 * d.l > b) break;
               const double lateral = side_sign(axis, dir) * (half_road_ - kParkFromCurb - 0.5 * d.w);
-              const double yaw = heading(axis, dir) + rng_.truncated_normal(0.0, 0.5 * kPi / 180.0);
+              const double yaw = heading(axis, dir) + heading_jitter(kParkedHeadingSdDeg);
               add_vehicle(w, d, Motion::parked, on_road(axis, c, centre, lateral), {0, 0}, yaw);
               s = centre + 0.5 * d.l + 0.5 * kParkSlack + rng_.uniform(0.0, 1.0);
             }
@@ -233,6 +239,8 @@ class Builder {
     int inward;      // +1/−1: direction from the curb into the block
     double a, b;     // extent along the axis
   };
+
+  double heading_jitter(double sd_deg) { return rng_.truncated_normal(0.0, sd_deg * kPi / 180.0); }
 
   void add_markings(SequenceWorld& w) {
     const Town& t = w.town;
@@ -435,16 +443,16 @@ class Builder {
     for (int i = 0; i < static_cast<int>(w.actors.size()); ++i) {
       const Actor& a = w.actors[i];
       if (a.motion != Motion::moving || a.type == "truck" || a.type == "bus") continue;
-      if (a.start.norm() > 80.0) continue;  // near the middle of the town
+      if (a.start.norm() > kLearnerFromCentre) continue;
       if (p_.roadside_unit) {
-        // dair: the learner approaches an intersection 15–60 m ahead.
+        // dair: the learner approaches an intersection kRsuAheadMin–kRsuAheadMax ahead.
         const double s = green == 0 ? a.start.x() : a.start.y();
         const double v = green == 0 ? a.velocity.x() : a.velocity.y();
         const int dir = v > 0 ? 1 : -1;
         bool ok = false;
         for (double c : cross) {
           const double ahead = dir * (c - s);
-          if (ahead > 15.0 && ahead < 60.0) ok = true;
+          if (ahead > kRsuAheadMin && ahead < kRsuAheadMax) ok = true;
         }
         if (!ok) continue;
       }
@@ -491,7 +499,7 @@ class Builder {
       double best = 0;
       for (double c : cross) {
         const double ahead = dir * (c - s);
-        if (ahead > 15.0 && ahead < 60.0) best = c;
+        if (ahead > kRsuAheadMin && ahead < kRsuAheadMax) best = c;
       }
       const double road_c = green == 0 ? L.start.y() : L.start.x();
       // Snap the learner's lateral position to the road centre line it drives on.
