@@ -125,7 +125,7 @@ MckpSolution take_in_order(const MckpInstance& inst, std::span<const std::size_t
     // Same owner-order sum as total_seconds, with this owner's new total: (5c).
     double total = 0.0;
     for (std::size_t k = 0; k < owners; ++k) total += (k == it.owner) ? ns : owner_s[k];
-    if (!(total <= inst.budget_s)) continue;
+    if (!within_budget(total, inst.budget_s)) continue;  // (5c)
     sol.owner_bytes[it.owner] = nb;
     owner_s[it.owner] = ns;
     sol.value += it.value;
@@ -233,7 +233,7 @@ MckpSolution exact_mckp(const MckpInstance& inst, const ExactOptions& options) {
       const double ns = inst.seconds(it.owner, nb);
       double total = 0.0;
       for (std::size_t k = 0; k < owners; ++k) total += (k == it.owner) ? ns : owner_s[k];
-      if (!(total <= inst.budget_s)) continue;
+      if (!within_budget(total, inst.budget_s)) continue;  // (5c)
       const double old_s = owner_s[it.owner];
       bytes[it.owner] = nb;
       owner_s[it.owner] = ns;

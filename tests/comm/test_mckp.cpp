@@ -50,7 +50,8 @@ double brute_force(const lc::MckpInstance& inst) {
   std::vector<std::uint64_t> bytes(inst.owner_rate_bps.size(), 0);
   auto rec = [&](auto&& self, std::uint32_t g, double value) -> void {
     if (g == inst.groups) {
-      if (lc::total_seconds(inst, bytes) <= inst.budget_s) best = std::max(best, value);
+      if (lc::within_budget(lc::total_seconds(inst, bytes), inst.budget_s))
+        best = std::max(best, value);
       return;
     }
     self(self, g + 1, value);
@@ -104,7 +105,7 @@ bool feasible(const lc::MckpInstance& inst, const lc::MckpSolution& s) {
     if (used[it.group]++) return false;
     bytes[it.owner] += it.bytes + (bytes[it.owner] == 0 ? inst.owner_fixed_bytes[it.owner] : 0);
   }
-  return bytes == s.owner_bytes && lc::total_seconds(inst, bytes) <= inst.budget_s;
+  return bytes == s.owner_bytes && lc::within_budget(lc::total_seconds(inst, bytes), inst.budget_s);
 }
 
 }  // namespace

@@ -67,7 +67,8 @@ TEST(Sharing, BudgetHoldsForTheEncodedPackets) {
       // share_features has already checked that each encoded packet has the planned size; here
       // the budget is checked against those sizes.
       const double wire = wire_seconds(in, r, o.count_requests_in_budget);
-      EXPECT_LE(wire, o.budget_ms / 1e3) << policy << " instance " << it;
+      EXPECT_TRUE(lc::within_budget(wire, o.budget_ms / 1e3))
+          << policy << " instance " << it << ": " << wire;
       EXPECT_EQ(wire, r.latency_used_s) << policy;
       binding += std::string(policy) == "greedy" && r.latency_used_s > 0.8 * o.budget_ms / 1e3;
     }
@@ -261,7 +262,7 @@ TEST(Sharing, Where2commSendsConfidentCellsMostConfidentFirst) {
   o.budget_ms = (lc::kFeatureHeaderBytes + cost.feature_cell_bytes(16)) * 8.0 / 1e8 * 1e3;
   r = lc::select_features(in, o);
   EXPECT_EQ(r.cavs[0].cells, (std::vector<std::uint32_t>{0}));
-  EXPECT_LE(r.latency_used_s, o.budget_ms / 1e3);
+  EXPECT_TRUE(lc::within_budget(r.latency_used_s, o.budget_ms / 1e3));
   o.where2comm_threshold = 0.5;
   o.budget_ms = INFINITY;
   EXPECT_EQ(lc::select_features(in, o).cavs[0].cells,
@@ -444,4 +445,70 @@ TEST(Sharing, SyntheticScenesAreDeterministicAndSparse) {
     EXPECT_LE(l.distance_m, o.max_cav_distance_m);
     EXPECT_GT(l.rate_bps, 0.0);
   }
+}
+
+TEST(Sharing, GreedyByHandOnTwoCavs) {
+  // 8×8 grid, 4×4 cells (0 1 / 2 3), C = 1 fp32: a cell costs 4 + 16·4 = 68 bytes, a header 44.
+  // CAV 1 at 8 Mbit/s (1 µs per byte), CAV 2 at 4 Mbit/s (2 µs per byte); D_ego = 0.
+  //   CAV 1: cell 0 at 0.5 (U = 8), cell 1 at 0.25 (U = 4)   → η = 8/68, 4/68 per µs
+  //   CAV 2: cell 0 at 0.9 (U = 14.4), cell 2 at 0.6 (U = 9.6) → η = 14.4/136, 9.6/136
+  // η order: (1,c0) 0.1176, (2,c0) 0.1059, (2,c2) 0.0706, (1,c1) 0.0588.
+  const int H = 8, W = 8;
+  std::vector<float> ego(H * W, 0.0f), a(H * W, 0.0f), b(H * W, 0.0f);
+  for (int j = 0; j < 4; ++j)
+    for (int k = 0; k < 4; ++k) {
+      a[j * W + k] = 0.5f;
+      a[j * W + 4 + k] = 0.25f;
+      b[j * W + k] = 0.9f;
+      b[(4 + j) * W + k] = 0.6f;
+    }
+  lc::SharingInputs in;
+  in.grid_h = H;
+  in.grid_w = W;
+  in.channels = 1;
+  in.ego_utility = ego;
+  in.cavs.push_back({1, 8e6, a, {}});
+  in.cavs.push_back({2, 4e6, b, {}});
+  lc::SharingOptions o;
+
+  // T = 300 µs: (1,c0) 112 µs ✓; (2,c0) cell taken ✗; (2,c2) 112 + 2·112 = 336 ✗;
+  // (1,c1) 112 + 68 = 180 µs ✓. Greedy: CAV 1 {0, 1}, utility 12, 180 µs.
+  o.budget_ms = 0.300;
+  auto r = lc::select_features(in, o);
+  EXPECT_EQ(r.cavs[0].cells, (std::vector<std::uint32_t>{0, 1}));
+  EXPECT_TRUE(r.cavs[1].cells.empty());
+  EXPECT_EQ(r.cavs[0].packet_bytes, 180u);
+  EXPECT_EQ(r.cavs[0].request_bytes, 48u);  // 40 + 2·4, not counted in T by default
+  EXPECT_DOUBLE_EQ(r.latency_used_s, 180e-6);
+  EXPECT_NEAR(r.utility_captured, 12.0, 1e-5);
+  // The optimum sends CAV 2's cell 0 alone (224 µs, 14.4): η prefers the faster link on a
+  // contested cell even though the slower CAV has the larger gap there.
+  EXPECT_NEAR(lc::exact_mckp(lc::build_instance(in, o)).value, 14.4, 1e-5);
+
+  // T = 360 µs: (1,c0) 112 ✓; (2,c2) 112 + 224 = 336 ✓; (1,c1) 180 + 224 = 404 ✗. Greedy 17.6.
+  // The optimum, CAV 2 {0, 2} = 2 µs · (44 + 136) = 360 µs, meets the budget exactly: 24.
+  o.budget_ms = 0.360;
+  r = lc::select_features(in, o);
+  EXPECT_EQ(r.cavs[0].cells, (std::vector<std::uint32_t>{0}));
+  EXPECT_EQ(r.cavs[1].cells, (std::vector<std::uint32_t>{2}));
+  EXPECT_NEAR(r.utility_captured, 17.6, 1e-5);
+  const auto ex = lc::exact_mckp(lc::build_instance(in, o));
+  EXPECT_NEAR(ex.value, 24.0, 1e-5);
+  EXPECT_DOUBLE_EQ(ex.seconds, 360e-6);
+
+  // With the requests charged too (40-byte header + 4 per cell at the same rate), T = 360 µs
+  // no longer fits (1,c0) + (2,c2): 1·(84 + 72) + 2·(84 + 72) = 468 µs; greedy takes (1,c0) and
+  // (1,c1): 84 + 144 = 228 µs.
+  o.count_requests_in_budget = true;
+  r = lc::select_features(in, o);
+  EXPECT_EQ(r.cavs[0].cells, (std::vector<std::uint32_t>{0, 1}));
+  EXPECT_TRUE(r.cavs[1].cells.empty());
+  EXPECT_DOUBLE_EQ(r.latency_used_s, 228e-6);
+
+  // full: each positive cell from its largest gap: c0 from CAV 2, c1 from CAV 1, c2 from CAV 2.
+  o.policy = "full";
+  r = lc::select_features(in, o);
+  EXPECT_EQ(r.cavs[0].cells, (std::vector<std::uint32_t>{1}));
+  EXPECT_EQ(r.cavs[1].cells, (std::vector<std::uint32_t>{0, 2}));
+  EXPECT_NEAR(r.utility_captured, 28.0, 1e-5);
 }

@@ -35,6 +35,15 @@ struct MckpInstance {
   }
 };
 
+/// The one budget test of the planner, the solvers and the tests: seconds ≤ T up to 4 ulp
+/// (≈ 9e-16 relative, under a femtosecond of a 300 ms budget). The slack absorbs the rounding of
+/// a decimal T (0.36 ms / 1000 is a hair below 360 µs = 1440 bytes · 8 / 4 Mbit/s as doubles), so
+/// a budget met exactly on paper is met in code. What it can admit beyond T is < 9e-16·T (0.3 fs
+/// at 300 ms), far below the ≥ 7 ns one byte takes at any rate eq. (3) gives (≤ 1.2 Gbit/s).
+[[nodiscard]] inline bool within_budget(double seconds, double budget_s) {
+  return seconds <= budget_s + budget_s * (4 * 2.220446049250313e-16);
+}
+
 /// Throws lde::Error for an inconsistent instance (index out of range, value < 0 or non-finite,
 /// bytes 0, rate ≤ 0, NaN budget, negative budget).
 void validate(const MckpInstance& instance);
