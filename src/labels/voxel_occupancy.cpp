@@ -114,7 +114,10 @@ void VoxelOccupancy::build(std::span<const float> xyzi) {
     ++stats_.points_used;
     if (fill) {
       // The return stands for the surface up to half the angle to the next beam above and below.
-      const double half = 0.5 * (pd - options_.sensor_origin).norm() * gap;
+      // Capped at 16 voxels each way, so a stray far return cannot fill a tall column.
+      constexpr double kMaxFillVoxels = 16;
+      const double half =
+          std::min(0.5 * (pd - options_.sensor_origin).norm() * gap, kMaxFillVoxels * s);
       const std::int32_t z0 = static_cast<std::int32_t>(std::floor((pd.z() - half) / s));
       const std::int32_t z1 = static_cast<std::int32_t>(std::floor((pd.z() + half) / s));
       for (std::int32_t kz = z0; kz <= z1; ++kz) occupy({k.x, k.y, kz});

@@ -101,8 +101,8 @@ struct OccupancyOptions {
   /// Points with z below this (cloud frame, m) do not occupy (the ground rule); -inf keeps all.
   double min_z_m = -std::numeric_limits<double>::infinity();
   /// Beam-gap fill: a return at range r also occupies the voxels of its column within
-  /// ±r·beam_gap_rad/2 in z, closing the vertical gaps a ring-by-ring LiDAR leaves in a surface
-  /// (radians; 0 = off, each point occupies its own voxel only).
+  /// ±r·beam_gap_rad/2 in z (at most 16 voxels each way), closing the vertical gaps a ring-by-ring
+  /// LiDAR leaves in a surface (radians; 0 = off, each point occupies its own voxel only).
   double beam_gap_rad = 0.0;
   Eigen::Vector3d sensor_origin = Eigen::Vector3d::Zero();  // for r in the beam-gap fill, m
 };
