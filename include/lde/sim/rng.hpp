@@ -56,11 +56,19 @@ class Rng {
     return lo + static_cast<int>(next() % static_cast<std::uint64_t>(hi - lo + 1));
   }
   bool bernoulli(double p) { return uniform() < p; }
-  /// Standard normal (Box–Muller, one value per call).
+  /// Standard normal (Box–Muller; the pair's second value is kept for the next call).
   double normal() {
+    if (has_spare_) {
+      has_spare_ = false;
+      return spare_;
+    }
     const double u1 = 1.0 - uniform();  // (0, 1]
     const double u2 = uniform();
-    return std::sqrt(-2.0 * std::log(u1)) * std::cos(6.283185307179586 * u2);
+    const double r = std::sqrt(-2.0 * std::log(u1));
+    const double a = 6.283185307179586 * u2;
+    spare_ = r * std::sin(a);
+    has_spare_ = true;
+    return r * std::cos(a);
   }
   double normal(double mean, double sd) { return mean + sd * normal(); }
   /// N(mean, sd) clipped to mean ± 3 sd.
@@ -84,6 +92,8 @@ class Rng {
  private:
   static std::uint64_t rotl(std::uint64_t x, int k) { return (x << k) | (x >> (64 - k)); }
   std::uint64_t s_[4];
+  double spare_ = 0.0;
+  bool has_spare_ = false;
 };
 
 }  // namespace lde::sim
