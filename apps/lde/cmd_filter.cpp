@@ -29,6 +29,7 @@ struct FilterArgs {
   bool no_shrink = false, no_los = false, no_los_boxes = false, no_los_points = false;
   bool no_occlusion = false, no_range = false;
   std::optional<double> range_m;  // override the learner's LidarSpec range
+  bool beam_gap_auto = false;     // beam_gap_deg from each frame's learner LidarSpec
   lde::labels::FovFilterOptions opt;
 };
 
@@ -119,6 +120,7 @@ int run(FilterArgs& a) {
       const auto& learner = frame.learner();
       lde::labels::FovFilterOptions fo = lde::labels::options_for_lidar(learner.lidar, o);
       if (a.range_m) fo.range_m = *a.range_m;
+      if (a.beam_gap_auto) fo.beam_gap_deg = lde::labels::mean_beam_gap_deg(learner.lidar);
       lde::labels::FovFilterResult r;
       try {
         r = lde::labels::fov_filter(boxes, learner.cloud, fo);
@@ -151,6 +153,7 @@ int run(FilterArgs& a) {
   record["data"] = a.data;
   record["split"] = a.split;
   record["options"] = options_json(o, a.range_m);
+  if (a.beam_gap_auto) record["options"]["beam_gap_deg"] = "learner LidarSpec mean beam spacing";
   record["counts"] = {{"input", counts.input},
                       {"kept", counts.kept},
                       {"out_of_range", counts.out_of_range},
@@ -219,6 +222,8 @@ lde::cli::Register reg{
       app.add_option("--beam-gap", o.beam_gap_deg,
                      "Beam-gap fill: a return occupies its voxel column over +-range*gap/2 (degrees; 0 = off)")
           ->capture_default_str();
+      app.add_flag("--beam-gap-auto", a->beam_gap_auto,
+                   "Beam-gap fill with the learner LiDAR's mean beam spacing (overrides --beam-gap)");
       app.add_option("--range", a->range_m, "LiDAR range, m (default: the learner's LidarSpec)");
       return [a] { return run(*a); };
     }};

@@ -70,6 +70,13 @@ FovFilterOptions options_for_lidar(const core::LidarSpec& lidar, FovFilterOption
   return base;
 }
 
+double mean_beam_gap_deg(const core::LidarSpec& lidar) {
+  const auto& a = lidar.vertical_angles_deg;
+  if (a.size() < 2) return 0.0;
+  const auto [lo, hi] = std::minmax_element(a.begin(), a.end());
+  return (*hi - *lo) / static_cast<double>(a.size() - 1);
+}
+
 std::string_view to_string(Verdict v) {
   switch (v) {
     case Verdict::kept: return "kept";

@@ -56,6 +56,12 @@ check "no los-points" 0 "by occupied voxels" -- "$LDE" filter --labels "$T/any.j
 grep -qE "rays blocked: [0-9]+ by closer accepted boxes, 0 by occupied voxels" "$T/out" || { echo "FAIL --no-los-points still blocked rays by voxels"; fail=1; }
 check "range 10 m" 0 "out of range: [1-9]" -- "$LDE" filter --labels "$T/any.json" --data "$T/ds" --split all --out "$T/f3.json" --range 10
 check "no range" 0 "out of range: 0 .*rule off" -- "$LDE" filter --labels "$T/any.json" --data "$T/ds" --split all --out "$T/f4.json" --range 10 --no-range
+check "beam-gap auto" 0 "boxes in" -- "$LDE" filter --labels "$T/any.json" --data "$T/ds" --split all --out "$T/fg.json" --beam-gap-auto
+kept_gap=$(count "boxes in, ")
+if [[ -z "$kept_gap" || "$kept_gap" -gt "$kept" ]]; then
+  echo "FAIL --beam-gap-auto kept more ($kept_gap) than the plain occupancy ($kept)"; fail=1
+fi
+grep -q "learner LidarSpec mean beam spacing" "$T/fg.json" || { echo "FAIL --beam-gap-auto not recorded"; fail=1; }
 check "limit 1" 0 "fov filter: 1 frames" -- "$LDE" filter --labels "$T/any.json" --data "$T/ds" --split all --out "$T/f5.json" --limit 1
 grep -q "not among the frames filtered" "$T/out" || { echo "FAIL --limit: dropped frames not reported"; fail=1; }
 check "train split" 0 "fov filter: 1 frames" -- "$LDE" filter --labels "$T/any.json" --data "$T/ds" --out "$T/f6.json"

@@ -230,6 +230,18 @@ TEST(FovFilter, BeamGapFillClosesTheGapsBetweenRings) {
   EXPECT_THROW((void)fov_filter(boxes, wall, o), ConfigError);
 }
 
+TEST(FovFilter, MeanBeamGapOfALidar) {
+  core::LidarSpec v2x;
+  v2x.vertical_angles_deg = core::LidarSpec::uniform_angles(32, 10.0, -30.0);
+  EXPECT_NEAR(mean_beam_gap_deg(v2x), 40.0 / 31.0, 1e-12);
+  core::LidarSpec uneven;
+  uneven.vertical_angles_deg = {-2.0, 3.0, -24.0, 0.5};  // any order
+  EXPECT_NEAR(mean_beam_gap_deg(uneven), 27.0 / 3.0, 1e-12);
+  core::LidarSpec one;
+  one.vertical_angles_deg = {0.0};
+  EXPECT_EQ(mean_beam_gap_deg(one), 0.0);
+}
+
 // ---- line of sight on boxes ---------------------------------------------------------------------
 
 TEST(FovFilter, BoxHiddenBehindCloserAcceptedBoxRejected) {

@@ -81,6 +81,10 @@ void validate(const FovFilterOptions& options);
 /// LiDAR.
 FovFilterOptions options_for_lidar(const core::LidarSpec& lidar, FovFilterOptions base = {});
 
+/// Mean vertical angle between adjacent beams of a LiDAR, degrees ((max − min) / (beams − 1));
+/// 0 for fewer than 2 beams. A value for `beam_gap_deg`.
+double mean_beam_gap_deg(const core::LidarSpec& lidar);
+
 enum class Verdict : std::uint8_t {
   kept,
   out_of_range,   // step 3
