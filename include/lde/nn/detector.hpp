@@ -8,7 +8,9 @@
 
 #include <torch/torch.h>
 
+#include "lde/core/dataset.hpp"
 #include "lde/core/frame.hpp"
+#include "lde/io/detections.hpp"
 #include "lde/nn/checkpoint.hpp"
 #include "lde/nn/pointpillars.hpp"
 
@@ -38,5 +40,11 @@ class Detector {
   torch::Device device_;
   std::map<std::tuple<double, double, double, double>, Anchors> anchors_;
 };
+
+/// Runs the detector on the learner cloud of each frame `indices` of `dataset` (detection range =
+/// the dataset's BEV range) and returns the boxes as a detections set (learner frame, scores),
+/// with the model's profile recorded. Shows progress.
+io::DetectionSet detect_frames(Detector& detector, const core::Dataset& dataset,
+                               const std::vector<std::size_t>& indices, bool show_progress = true);
 
 }  // namespace lde::nn

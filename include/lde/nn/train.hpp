@@ -88,6 +88,7 @@ struct TrainRunOptions {
   torch::Device device = torch::kCPU;
   core::BevRange range;               // detection range = grid of the training frames
   std::int64_t max_steps = 0;         // stop (with a checkpoint) after this global step; 0 = none
+  double max_seconds = 0;             // stop (with a checkpoint) after this wall time; 0 = none
   bool show_progress = true;          // lde::Progress bar/lines
   const std::atomic<bool>* stop = nullptr;     // set (e.g. by SIGINT): save and return
   std::function<void(const StepReport&)> on_step;  // called after every step
