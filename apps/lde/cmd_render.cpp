@@ -80,8 +80,16 @@ lde::cli::Register reg{
           if (name.rfind("seq", 0) == 0) {
             const int s = std::stoi(name.substr(3));
             if (s >= 0 && s < sim->options().sequences) {
-              for (const auto& b : sim->sequence(s)->town.buildings)
+              const lde::sim::Town& town = sim->sequence(s)->town;
+              for (const auto& b : town.buildings)
                 scene.footprints_world.push_back({{b.x0, b.y0}, {b.x1, b.y0}, {b.x1, b.y1}, {b.x0, b.y1}});
+              const double half = 0.5 * town.road_width_m;
+              for (std::size_t k = 0; k + 1 < town.road_x.size(); ++k)
+                for (std::size_t j = 0; j + 1 < town.road_y.size(); ++j) {
+                  const double x0 = town.road_x[k] + half, x1 = town.road_x[k + 1] - half;
+                  const double y0 = town.road_y[j] + half, y1 = town.road_y[j + 1] - half;
+                  scene.blocks_world.push_back({{x0, y0}, {x1, y0}, {x1, y1}, {x0, y1}});
+                }
             }
           }
         }

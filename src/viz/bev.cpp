@@ -123,12 +123,16 @@ void render_bev_png(const BevScene& scene, const std::filesystem::path& out,
     const Eigen::Vector2d b = cv.px(scene.range.x_max, scene.range.y_min);
     cairo_rectangle(cr, a.x(), a.y(), b.x() - a.x(), b.y() - a.y());
     cairo_set_source_rgb(cr, 0.97, 0.97, 0.97);
-    cairo_fill_preserve(cr);
-    cairo_set_source_rgb(cr, 0.6, 0.6, 0.6);
-    cairo_set_line_width(cr, 1.0);
-    cairo_stroke(cr);
+    cairo_fill(cr);
   }
-  // Building footprints.
+  // Blocks (everything off the road), then building footprints.
+  for (const auto& bl : scene.blocks_world) {
+    std::vector<Eigen::Vector2d> local;
+    for (const auto& p : bl) local.push_back((T_learner_from_world * Eigen::Vector3d(p.x(), p.y(), 0)).head<2>());
+    cv.polygon(local);
+    cairo_set_source_rgb(cr, 0.93, 0.92, 0.88);
+    cairo_fill(cr);
+  }
   for (const auto& fp : scene.footprints_world) {
     std::vector<Eigen::Vector2d> local;
     for (const auto& p : fp) local.push_back((T_learner_from_world * Eigen::Vector3d(p.x(), p.y(), 0)).head<2>());
@@ -137,6 +141,14 @@ void render_bev_png(const BevScene& scene, const std::filesystem::path& out,
     cairo_fill_preserve(cr);
     cairo_set_source_rgb(cr, 0.62, 0.62, 0.66);
     cairo_set_line_width(cr, 0.8);
+    cairo_stroke(cr);
+  }
+  {  // The learner's BEV range, on top of the town.
+    const Eigen::Vector2d a = cv.px(scene.range.x_min, scene.range.y_max);
+    const Eigen::Vector2d b = cv.px(scene.range.x_max, scene.range.y_min);
+    cairo_rectangle(cr, a.x(), a.y(), b.x() - a.x(), b.y() - a.y());
+    cairo_set_source_rgb(cr, 0.35, 0.35, 0.35);
+    cairo_set_line_width(cr, 1.5);
     cairo_stroke(cr);
   }
   // Ranges of the agents (circle, or the sector of a fixed-FoV sensor).
@@ -257,6 +269,7 @@ void render_bev_png(const BevScene& scene, const std::filesystem::path& out,
   legend_line(kGtSeen, true, "GT seen only by others");
   legend_line(kGtUnseen, true, "GT seen by none");
   legend_line(kPedestrian, false, "pedestrian");
+  legend_line({0.35, 0.35, 0.35}, false, "learner BEV range");
   if (!scene.predictions.empty()) legend_line(kPrediction, false, "prediction");
   x = 10;
   y = top + 55;

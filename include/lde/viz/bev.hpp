@@ -35,6 +35,7 @@ struct BevScene {
   const core::Frame* frame = nullptr;
   core::BevRange range;  // learner frame
   std::vector<std::vector<Eigen::Vector2d>> footprints_world;  // buildings, world frame
+  std::vector<std::vector<Eigen::Vector2d>> blocks_world;      // kerbed blocks (sidewalks, lots)
   std::vector<BevPrediction> predictions;
 };
 
