@@ -59,6 +59,28 @@ void BM_SelectGreedyPaperBudget(benchmark::State& state) {
 }
 BENCHMARK(BM_SelectGreedyPaperBudget)->Unit(benchmark::kMillisecond);
 
+// Real sigmoid maps are never 0: with a confidence floor U(0, 0.05) on every grid the gap is
+// positive on about half of them, and most (CAV, cell) pairs become candidates.
+void BM_SelectGreedyBackground(benchmark::State& state) {
+  static const lc::SyntheticScene s = [] {
+    lc::SyntheticOptions o;
+    o.background = 0.05;
+    return lc::make_synthetic_scene(o, 1);
+  }();
+  const auto in = s.inputs();
+  lc::SharingOptions o;
+  o.budget_ms = static_cast<double>(state.range(0));
+  std::size_t cells = 0;
+  for (auto _ : state) {
+    auto r = lc::select_features(in, o);
+    cells = r.cells_sent;
+    benchmark::DoNotOptimize(r);
+  }
+  state.SetItemsProcessed(state.iterations());
+  state.counters["cells_sent"] = static_cast<double>(cells);
+}
+BENCHMARK(BM_SelectGreedyBackground)->Arg(100)->Arg(300)->Unit(benchmark::kMillisecond);
+
 // Worst case, not realistic: every grid of every CAV has a positive gap (uniform noise), so all
 // 5 × 4096 (CAV, cell) pairs are candidates.
 void BM_SelectGreedyDense(benchmark::State& state) {

@@ -31,6 +31,7 @@ struct Options {
   std::string dtype = "fp32";
   std::optional<double> budget_ms;
   double budget_fraction = 0.3;
+  double background = 0.0;
   std::uint64_t seed = 0;
   std::string exact = "auto";
   std::uint64_t node_limit = 20'000'000;
@@ -64,6 +65,8 @@ int run(const Options& opt) {
   if (!(opt.res_m > 0)) throw lde::UsageError("--res-m must be > 0");
   if (opt.budget_ms && !(*opt.budget_ms >= 0)) throw lde::UsageError("--budget-ms must be >= 0");
   if (!(opt.budget_fraction > 0)) throw lde::UsageError("--budget-fraction must be > 0");
+  if (!(opt.background >= 0 && opt.background < 1))
+    throw lde::UsageError("--background must be in [0, 1)");
   if (opt.exact != "auto" && opt.exact != "on" && opt.exact != "off")
     throw lde::UsageError("--exact must be auto, on or off");
 
@@ -73,6 +76,7 @@ int run(const Options& opt) {
   so.res_m = opt.res_m;
   so.cavs = opt.cavs;
   so.channels = opt.channels;
+  so.background = opt.background;
   lde::comm::SharingOptions sh;
   sh.cell_h = sh.cell_w = opt.cell;
   sh.dtype = lde::comm::feature_dtype_from_string(opt.dtype);
@@ -189,6 +193,7 @@ int run(const Options& opt) {
         {"grid", opt.grid},
         {"cell", opt.cell},
         {"res_m", opt.res_m},
+        {"background", opt.background},
         {"channels", opt.channels},
         {"dtype", opt.dtype},
         {"budget_ms", opt.budget_ms ? nlohmann::json(*opt.budget_ms) : nlohmann::json()},
@@ -233,6 +238,9 @@ lde::cli::Register reg{
                      "latency budget T in ms (default: --budget-fraction)");
       app.add_option("--budget-fraction", opt->budget_fraction,
                      "T as a fraction of the latency `full` needs on each instance")
+          ->capture_default_str();
+      app.add_option("--background", opt->background,
+                     "confidence floor U(0, B) on every grid (real sigmoid maps are never 0)")
           ->capture_default_str();
       app.add_option("--seed", opt->seed, "seed of the first instance (instance i uses seed + i)")
           ->capture_default_str();

@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <limits>
 #include <numeric>
@@ -137,22 +138,40 @@ MckpSolution take_in_order(const MckpInstance& inst, std::span<const std::size_t
 }
 
 MckpSolution greedy_mckp(const MckpInstance& inst) {
-  struct Key {
-    double eta;
-    std::uint32_t group, owner;
-    std::size_t idx;
+  if (inst.items.size() > std::numeric_limits<std::uint32_t>::max())
+    throw Error("greedy MCKP: more than 2^32 items");
+  // Sorting dominates the planner on dense maps (5 × 4096 candidates), so: stable LSD radix sort
+  // on the bits of η (positive doubles order like their bit patterns), 8 bits per pass, passes
+  // where every key has the same byte skipped; ties keep the input order, which is made
+  // (group, owner) ascending first — the tie rule of DESIGN §8.
+  const std::size_t n = inst.items.size();
+  std::vector<std::uint32_t> idx(n);
+  for (std::size_t i = 0; i < n; ++i) idx[i] = static_cast<std::uint32_t>(i);
+  const auto by_group_owner = [&](std::uint32_t a, std::uint32_t b) {
+    const auto &ia = inst.items[a], &ib = inst.items[b];
+    return ia.group != ib.group ? ia.group < ib.group : ia.owner < ib.owner;
   };
-  std::vector<Key> keys;
-  keys.reserve(inst.items.size());
-  for (std::size_t i = 0; i < inst.items.size(); ++i) {
-    const auto& it = inst.items[i];
-    keys.push_back({it.value / inst.seconds(it.owner, it.bytes), it.group, it.owner, i});  // η
+  if (!std::is_sorted(idx.begin(), idx.end(), by_group_owner))
+    std::stable_sort(idx.begin(), idx.end(), by_group_owner);
+  struct Key {
+    std::uint64_t rank;  // ascending rank = descending η
+    std::uint32_t idx;
+  };
+  std::vector<Key> keys(n), tmp(n);
+  for (std::size_t k = 0; k < n; ++k) {
+    const auto& it = inst.items[idx[k]];
+    const double eta = it.value / inst.seconds(it.owner, it.bytes);  // η ≥ 0
+    keys[k] = {~std::bit_cast<std::uint64_t>(eta), idx[k]};
   }
-  std::sort(keys.begin(), keys.end(), [](const Key& a, const Key& b) {
-    if (a.eta != b.eta) return a.eta > b.eta;
-    if (a.group != b.group) return a.group < b.group;
-    return a.owner < b.owner;
-  });
+  for (int shift = 0; shift < 64; shift += 8) {
+    std::size_t count[257] = {};
+    for (const Key& key : keys) ++count[((key.rank >> shift) & 0xff) + 1];
+    if (std::any_of(std::begin(count) + 1, std::end(count), [&](std::size_t c) { return c == n; }))
+      continue;  // every key has this byte: the pass would not move anything
+    for (int b = 0; b < 256; ++b) count[b + 1] += count[b];
+    for (const Key& key : keys) tmp[count[(key.rank >> shift) & 0xff]++] = key;
+    keys.swap(tmp);
+  }
   std::vector<std::size_t> order(keys.size());
   for (std::size_t k = 0; k < keys.size(); ++k) order[k] = keys[k].idx;
   return take_in_order(inst, order, /*exclusive_groups=*/true);

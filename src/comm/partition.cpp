@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 
 #include "lde/core/error.hpp"
@@ -35,10 +36,14 @@ void check_unit_map(std::span<const float> map, int grid_h, int grid_w, const st
     throw DataError(
         what, "size",
         fmt::format("has {} values, expected H×W = {}×{} = {}", map.size(), grid_h, grid_w, n));
-  // Branch-free scan (vectorises); find the culprit only when something is wrong.
-  bool ok = true;
-  for (std::size_t k = 0; k < n; ++k) ok &= (map[k] >= 0.0f) & (map[k] <= 1.0f);  // NaN: false
-  if (ok) return;
+  // Branch-free integer scan (vectorises); find the culprit only when something is wrong. As
+  // bits, [+0, 1] is 0 … 0x3f800000; −0 is 0x80000000; negatives, > 1, Inf and NaN are all else.
+  std::uint32_t bad = 0;
+  for (std::size_t k = 0; k < n; ++k) {
+    const auto u = std::bit_cast<std::uint32_t>(map[k]);
+    bad |= static_cast<std::uint32_t>(!((u <= 0x3f800000u) | (u == 0x80000000u)));
+  }
+  if (bad == 0) return;
   for (std::size_t k = 0; k < n; ++k) {
     const float v = map[k];
     if (!(v >= 0.0f && v <= 1.0f))

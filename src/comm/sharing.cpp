@@ -75,6 +75,13 @@ struct Planner {
     return cost.feature_cell_bytes(part.grids(cell)) +
            (opt.count_requests_in_budget ? kCellIndexBytes : 0);
   }
+  /// Every (CAV, cell) with a positive gap, in (cell, CAV) order (greedy's tie order).
+  void add_positive() {
+    inst.items.reserve(static_cast<std::size_t>(in.cavs.size()) * part.cells());
+    for (std::uint32_t c = 0; c < part.cells(); ++c)
+      for (std::uint32_t k = 0; k < in.cavs.size(); ++k)
+        if (util[k][c] > 0) add(k, c);
+  }
   void add(std::uint32_t owner, std::uint32_t cell) {
     inst.items.push_back({cell, owner, util[owner][cell], item_bytes(cell)});
   }
@@ -137,9 +144,7 @@ class GreedyPolicy final : public SelectionPolicy {
   std::string_view name() const override { return "greedy"; }
   SelectionResult select(const SharingInputs& in, const SharingOptions& opt) const override {
     Planner p(in, opt);
-    for (std::uint32_t k = 0; k < in.cavs.size(); ++k)
-      for (std::uint32_t c = 0; c < p.part.cells(); ++c)
-        if (p.util[k][c] > 0) p.add(k, c);
+    p.add_positive();
     return p.finish(name(), greedy_mckp(p.inst));
   }
 };
@@ -277,9 +282,7 @@ MckpInstance build_instance(const SharingInputs& inputs, const SharingOptions& o
   validate(options);
   check_inputs(inputs);
   Planner p(inputs, options);
-  for (std::uint32_t k = 0; k < inputs.cavs.size(); ++k)
-    for (std::uint32_t c = 0; c < p.part.cells(); ++c)
-      if (p.util[k][c] > 0) p.add(k, c);
+  p.add_positive();
   return p.inst;
 }
 

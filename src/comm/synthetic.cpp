@@ -135,6 +135,15 @@ SyntheticScene make_synthetic_scene(const SyntheticOptions& o, std::uint64_t see
       if (in_range(p)) blobs.push_back({p.row, p.col, peak});
     }
     render(maps[a], H, W, blobs, sigma);
+    if (o.background > 0) {
+      // A sigmoid never outputs 0: every grid in range gets a small confidence floor.
+      for (int j = 0; j < H; ++j)
+        for (int k = 0; k < W; ++k) {
+          float& m = maps[a][static_cast<std::size_t>(j) * W + k];
+          const double u = o.background * rng.uniform();
+          if (in_range({j + 0.5, k + 0.5})) m = std::max(m, static_cast<float>(u));
+        }
+    }
   }
   s.ego_utility = std::move(maps[0]);
   for (int k = 0; k < o.cavs; ++k) {

@@ -512,3 +512,22 @@ TEST(Sharing, GreedyByHandOnTwoCavs) {
   EXPECT_EQ(r.cavs[1].cells, (std::vector<std::uint32_t>{0, 2}));
   EXPECT_NEAR(r.utility_captured, 28.0, 1e-5);
 }
+
+TEST(Sharing, SyntheticBackgroundMakesGapsDense) {
+  lc::SyntheticOptions o;
+  o.grid_h = o.grid_w = 64;
+  o.res_m = 1.6;
+  o.cavs = 2;
+  const auto sparse = lc::make_synthetic_scene(o, 3);
+  o.background = 0.05;
+  const auto dense = lc::make_synthetic_scene(o, 3);
+  auto positive_gaps = [](const lc::SyntheticScene& s) {
+    std::size_t n = 0;
+    for (std::size_t g = 0; g < s.ego_utility.size(); ++g)
+      n += s.cav_utility[0][g] > s.ego_utility[g];
+    return n;
+  };
+  EXPECT_LT(positive_gaps(sparse), 64u * 64u / 4);
+  EXPECT_GT(positive_gaps(dense), 64u * 64u / 4);  // about half the grids in range
+  for (float v : dense.cav_utility[1]) ASSERT_LE(v, 1.0f);
+}

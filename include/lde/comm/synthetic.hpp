@@ -13,7 +13,7 @@
 //   seen: peak ~ U(0.6, 0.95), else U(0, 0.25). Agents only have utility within sensor_range_m.
 // - Clutter: per agent Poisson(clutter_mean · A / (102.4 m)²) false blobs, peak ~ U(0.05, 0.4).
 // - D_a = max over blobs of peak · exp(−r² / 2σ²), σ = max(blob_sigma_m / res_m, 0.6) grids,
-//   zero below 0.01.
+//   zero below 0.01; optionally a floor U(0, background) on every grid in range.
 // - Rates: eq. (3) with the CAV's distance and Rayleigh fading keyed by (seed, agent).
 
 #include <cstdint>
@@ -36,6 +36,9 @@ struct SyntheticOptions {
   double visibility_range_m = 40.0;  // e-folding distance of the detection probability
   double occlusion_prob = 0.3;       // chance an object is hidden from an agent
   double sensor_range_m = 70.0;      // no utility beyond it (v2xsim LiDAR range)
+  /// Confidence floor: every grid in an agent's range gets U(0, background) (0: off). Real
+  /// sigmoid maps are never exactly 0, so their gaps are positive almost everywhere.
+  double background = 0.0;
   double min_cav_distance_m = 5.0;
   double max_cav_distance_m = 70.0;  // CAVs within 70 m of the learner (DESIGN §5)
   ChannelOptions channel;            // eq. (3); channel.seed is ignored, `seed` is used
