@@ -37,16 +37,17 @@ const std::vector<DirectoryFormat>& directory_formats() {
       {"native", "LDE native dataset (DIR/dataset.yaml, docs/formats.md)",
        [](const fs::path& dir) { return fs::is_regular_file(dir / "dataset.yaml"); },
        [](const fs::path& dir) { return std::make_unique<io::NativeDataset>(dir); }},
-      // Dataset readers (docs/datasets.md). Each `detect` looks for its format's own markers.
-      {"opv2v", "OPV2V / V2XSet tree (split/scenario/agent/timestamp.pcd + .yaml)",
-       [](const fs::path& dir) { return io::is_opv2v_root(dir); },
-       [](const fs::path& dir) { return std::make_unique<io::Opv2vDataset>(dir); }},
-      {"v2xsim", "V2X-Sim 2.0 root (v2.0*/scene.json, sample.json, ...; sweeps/LIDAR_TOP_id_k)",
-       [](const fs::path& dir) { return io::is_v2xsim_root(dir); },
-       [](const fs::path& dir) { return std::make_unique<io::V2xSimDataset>(dir); }},
+      // Dataset readers (docs/datasets.md). Each `detect` looks for its format's own markers;
+      // the marker-file checks come before OPV2V's folder walk.
       {"dair", "DAIR-V2X-C root (cooperative/, vehicle-side/, infrastructure-side/ data_info.json)",
        [](const fs::path& dir) { return io::is_dair_root(dir); },
        [](const fs::path& dir) { return std::make_unique<io::DairDataset>(dir); }},
+      {"v2xsim", "V2X-Sim 2.0 root (v2.0*/scene.json, sample.json, ...; sweeps/LIDAR_TOP_id_k)",
+       [](const fs::path& dir) { return io::is_v2xsim_root(dir); },
+       [](const fs::path& dir) { return std::make_unique<io::V2xSimDataset>(dir); }},
+      {"opv2v", "OPV2V / V2XSet tree (split/scenario/agent/timestamp.pcd + .yaml)",
+       [](const fs::path& dir) { return io::is_opv2v_root(dir); },
+       [](const fs::path& dir) { return std::make_unique<io::Opv2vDataset>(dir); }},
   };
   return kFormats;
 }

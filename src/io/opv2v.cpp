@@ -300,7 +300,6 @@ core::Frame Opv2vDataset::frame(std::size_t i) const {
 
   struct ObjectEntry {
     core::Object object;
-    bool from_lde = false;
   };
   std::map<int, ObjectEntry> objects;  // union over agents, first seen wins
   std::vector<int> object_order;
@@ -356,7 +355,7 @@ core::Frame Opv2vDataset::frame(std::size_t i) const {
     } else {
       all_lde = false;
     }
-    auto add = [&](const std::string& key, const Yaml& e, std::optional<ClassType> ct, bool lde_entry) {
+    auto add = [&](const std::string& key, const Yaml& e, std::optional<ClassType> ct) {
       auto id = rd::parse_int(key);
       if (!id) e.fail("object id is not an integer");
       auto box = box_from_carla(e);
@@ -375,11 +374,10 @@ core::Frame Opv2vDataset::frame(std::size_t i) const {
       oe.object.cls = ct->cls;
       oe.object.type = ct->type;
       if (auto t = types.find(oe.object.id); t != types.end()) oe.object.type = t->second;
-      oe.from_lde = lde_entry;
       objects.emplace(oe.object.id, std::move(oe));
       object_order.push_back(static_cast<int>(*id));
     };
-    for (const auto& [key, e] : y.at("vehicles").entries()) add(key, e, std::nullopt, false);
+    for (const auto& [key, e] : y.at("vehicles").entries()) add(key, e, std::nullopt);
     if (af.lde)
       if (auto others = af.lde->find("objects"))
         for (const auto& [key, e] : others->entries()) {
@@ -391,7 +389,7 @@ core::Frame Opv2vDataset::frame(std::size_t i) const {
           } catch (const Error& err) {
             e.at("class").fail(err.what());
           }
-          add(key, e, ClassType{cls, e.at("type").str()}, true);
+          add(key, e, ClassType{cls, e.at("type").str()});
         }
     PcdReadInfo pinfo;
     core::PointCloud cloud = read_pcd(fs::path(base.string() + ".pcd"), {}, &pinfo);

@@ -314,6 +314,13 @@ core::PointCloud parse_pcd(std::string_view bytes, const std::string& source,
                         fmt::format("truncated binary_compressed data: {} of {} compressed bytes",
                                     data.size() - 8, compressed));
       if (total == 0) break;
+      // LZF expands at most ~88× (a 3-byte back-reference yields ≤ 264 bytes): a header that
+      // promises more is corrupt, and must not make us allocate it.
+      constexpr std::size_t kMaxLzfRatio = 128;
+      if (total / kMaxLzfRatio > compressed)
+        throw DataError(source, "DATA",
+                        fmt::format("{} compressed bytes cannot hold {} points of {} bytes", compressed, n,
+                                    point_bytes));
       buffer.resize(total);
       const unsigned got = lzf_decompress(data.data() + 8, compressed, buffer.data(),
                                           static_cast<unsigned>(total));
@@ -325,6 +332,10 @@ core::PointCloud parse_pcd(std::string_view bytes, const std::string& source,
       break;
     }
     case PcdEncoding::ascii: {
+      // Every point takes at least one character per value plus a separator.
+      if (n > data.size() / 2)
+        throw DataError(source, "DATA",
+                        fmt::format("truncated ascii data: {} bytes cannot hold {} points", data.size(), n));
       buffer.resize(total);
       std::size_t pos = 0, line_no = 0, point = 0;
       std::size_t values_per_point = 0;

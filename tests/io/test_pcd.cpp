@@ -339,6 +339,20 @@ TEST(PcdMalformed, TruncatedBinaryAndCompressed) {
   expect_data_error([&] { lde::io::parse_pcd(corrupt, "corrupt.pcd"); }, "corrupt.pcd", "DATA");
 }
 
+TEST(PcdMalformed, HugePointCountsDoNotAllocate) {
+  // A forged header must be rejected from the data size, not by trying to allocate POINTS.
+  const std::string head = "FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 4000000000\nHEIGHT 1000\n";
+  expect_data_error([&] { lde::io::parse_pcd(head + "DATA ascii\n1 2 3\n", "huge_a.pcd"); }, "huge_a.pcd", "DATA");
+  expect_data_error([&] { lde::io::parse_pcd(head + "DATA binary\n123456789012", "huge_b.pcd"); }, "huge_b.pcd",
+                    "DATA");
+  // binary_compressed: 1000 points of 12 bytes promised by a 20-byte stream.
+  std::string c = "FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 1000000\nHEIGHT 1\nDATA binary_compressed\n";
+  std::uint32_t words[2] = {20, 12000000};
+  c.append(reinterpret_cast<const char*>(words), 8);
+  c.append(20, '\x01');
+  expect_data_error([&] { lde::io::parse_pcd(c, "huge_c.pcd"); }, "huge_c.pcd", "DATA");
+}
+
 TEST(PcdMalformed, MissingFileIsIoError) {
   EXPECT_THROW(lde::io::read_pcd(kData / "does_not_exist.pcd"), lde::IoError);
 }
