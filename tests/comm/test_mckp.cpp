@@ -251,3 +251,45 @@ TEST(Mckp, ExactGivesUpPastTheNodeLimit) {
   o.node_limit = 100;
   EXPECT_THROW((void)lc::exact_mckp(inst, o), lde::Error);
 }
+
+TEST(Mckp, GreedyOrderMatchesAComparisonSortReference) {
+  // greedy_mckp sorts by radix on the bits of η; the reference sorts with std::sort and the
+  // DESIGN §8 rule spelled out: η descending, then cell, then CAV.
+  std::mt19937 gen(8);
+  for (int it = 0; it < 200; ++it) {
+    Gen g;
+    g.owners = 1 + it % 5;
+    g.groups = 5 + it % 30;
+    g.equal_costs = it % 3 == 0;  // many exact ties in η
+    auto inst = random_instance(g, gen);
+    if (it % 2) std::shuffle(inst.items.begin(), inst.items.end(), gen);  // any input order
+    if (it % 5 == 0)
+      for (auto& item : inst.items) item.value = std::round(item.value);  // more ties
+    std::vector<std::size_t> order(inst.items.size());
+    for (std::size_t k = 0; k < order.size(); ++k) order[k] = k;
+    std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
+      const auto &ia = inst.items[a], &ib = inst.items[b];
+      const double ea = ia.value / inst.seconds(ia.owner, ia.bytes);
+      const double eb = ib.value / inst.seconds(ib.owner, ib.bytes);
+      if (ea != eb) return ea > eb;
+      if (ia.group != ib.group) return ia.group < ib.group;
+      return ia.owner < ib.owner;
+    });
+    const auto ref = lc::take_in_order(inst, order, /*exclusive_groups=*/true);
+    const auto gr = lc::greedy_mckp(inst);
+    EXPECT_EQ(gr.chosen, ref.chosen) << it;
+    EXPECT_EQ(gr.owner_bytes, ref.owner_bytes) << it;
+  }
+}
+
+TEST(Mckp, GreedyTiesGoToTheLowerCellThenTheLowerCav) {
+  lc::MckpInstance inst;
+  inst.groups = 3;
+  inst.owner_rate_bps = {1e8, 1e8};
+  inst.owner_fixed_bytes = {0, 0};
+  // All η equal; listed in reverse order.
+  inst.items = {{2, 1, 1.0, 100}, {2, 0, 1.0, 100}, {1, 1, 1.0, 100}, {1, 0, 1.0, 100}};
+  inst.budget_s = inst.seconds(0, 200);  // two items
+  const auto gr = lc::greedy_mckp(inst);
+  EXPECT_EQ(gr.chosen, (std::vector<std::size_t>{3, 1}));  // (cell 1, CAV 0), then (cell 2, CAV 0)
+}
