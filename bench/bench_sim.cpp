@@ -91,9 +91,21 @@ void BM_Frames(benchmark::State& state, const char* preset) {
   state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations()));
   state.counters["rays_per_frame"] = static_cast<double>(rays_per_frame);
 }
-BENCHMARK_CAPTURE(BM_Frames, source, "source")->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK_CAPTURE(BM_Frames, v2xsim, "v2xsim")->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK_CAPTURE(BM_Frames, dair, "dair")->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK_CAPTURE(BM_Frames, source, "source")
+    ->Arg(1)
+    ->Arg(2)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+BENCHMARK_CAPTURE(BM_Frames, v2xsim, "v2xsim")
+    ->Arg(1)
+    ->Arg(2)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+BENCHMARK_CAPTURE(BM_Frames, dair, "dair")
+    ->Arg(1)
+    ->Arg(2)
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 
 // Building a sequence world (town, traffic, agents) and its static Embree scene.
 void BM_SequenceWorld(benchmark::State& state) {

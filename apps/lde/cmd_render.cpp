@@ -55,9 +55,11 @@ lde::cli::Register reg{
     [](CLI::App& app) {
       auto a = std::make_shared<RenderArgs>();
       app.add_option("data", a->data, "Dataset: a directory or sim:PRESET[:SEED]")->required();
-      app.add_option("--format", a->format, "Force a dataset reader (native, ...); default: auto-detect");
+      app.add_option("--format", a->format,
+                     "Force a dataset reader (native, ...); default: auto-detect");
       app.add_option("--frame", a->frame, "Frame index within --split")->required();
-      app.add_option("--split", a->split, "Split the index refers to: all, train, val, test")->capture_default_str();
+      app.add_option("--split", a->split, "Split the index refers to: all, train, val, test")
+          ->capture_default_str();
       app.add_option("--pred", a->pred, "Predictions JSON (docs/formats.md), drawn red");
       app.add_option("--out", a->out, "Output PNG")->required();
       app.add_option("--scale", a->scale, "Pixels per metre")->capture_default_str();
@@ -69,8 +71,9 @@ lde::cli::Register reg{
         const auto dataset = lde::data::open_dataset(a->data, open);
         const auto indices = dataset->split(a->split);
         if (a->frame >= indices.size())
-          throw lde::UsageError("--frame " + std::to_string(a->frame) + " is out of range: split '" + a->split +
-                                "' has " + std::to_string(indices.size()) + " frames");
+          throw lde::UsageError("--frame " + std::to_string(a->frame) +
+                                " is out of range: split '" + a->split + "' has " +
+                                std::to_string(indices.size()) + " frames");
         const lde::core::Frame frame = dataset->frame(indices[a->frame]);
         lde::viz::BevScene scene;
         scene.frame = &frame;
@@ -82,7 +85,8 @@ lde::cli::Register reg{
             if (s >= 0 && s < sim->options().sequences) {
               const lde::sim::Town& town = sim->sequence(s)->town;
               for (const auto& b : town.buildings)
-                scene.footprints_world.push_back({{b.x0, b.y0}, {b.x1, b.y0}, {b.x1, b.y1}, {b.x0, b.y1}});
+                scene.footprints_world.push_back(
+                    {{b.x0, b.y0}, {b.x1, b.y0}, {b.x1, b.y1}, {b.x0, b.y1}});
               const double half = 0.5 * town.road_width_m;
               for (std::size_t k = 0; k + 1 < town.road_x.size(); ++k)
                 for (std::size_t j = 0; j + 1 < town.road_y.size(); ++j) {
@@ -106,8 +110,9 @@ lde::cli::Register reg{
         ro.draw_ranges = !a->no_ranges;
         ro.title = a->title;
         lde::viz::render_bev_png(scene, a->out, ro);
-        std::printf("wrote %s (%s frame %d: %zu agents, %zu objects, %zu predictions)\n", a->out.c_str(),
-                    frame.sequence.c_str(), frame.index, frame.agents.size(), frame.objects.size(), n_pred);
+        std::printf("wrote %s (%s frame %d: %zu agents, %zu objects, %zu predictions)\n",
+                    a->out.c_str(), frame.sequence.c_str(), frame.index, frame.agents.size(),
+                    frame.objects.size(), n_pred);
         return 0;
       };
     }};

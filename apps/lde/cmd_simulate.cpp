@@ -24,21 +24,27 @@ struct SimulateArgs {
 };
 
 lde::cli::Register reg{
-    "simulate", "Simulate a multi-agent LiDAR dataset (presets source, v2xsim, dair) in the native format",
+    "simulate",
+    "Simulate a multi-agent LiDAR dataset (presets source, v2xsim, dair) in the native format",
     [](CLI::App& app) {
       auto a = std::make_shared<SimulateArgs>();
       app.add_option("--preset", a->preset, "Domain preset: source, v2xsim, dair (DESIGN §5)")
           ->capture_default_str();
-      app.add_option("--sequences", a->sequences,
-                     "Number of sequences, split 8:1:1 train/val/test (default: source 40, v2xsim/dair 30)");
+      app.add_option(
+          "--sequences", a->sequences,
+          "Number of sequences, split 8:1:1 train/val/test (default: source 40, v2xsim/dair 30)");
       app.add_option("--frames", a->frames, "Frames per sequence at 10 Hz (default 25)");
-      app.add_option("--seed", a->seed, "Seed; sequences differ by (preset, seed, index)")->capture_default_str();
-      app.add_option("--threads", a->threads, "Ray-casting threads (0: all cores); the output does not depend on it")
+      app.add_option("--seed", a->seed, "Seed; sequences differ by (preset, seed, index)")
           ->capture_default_str();
-      app.add_option("--out", a->out, "Output directory (written as OUT.partial, renamed when complete)")
+      app.add_option("--threads", a->threads,
+                     "Ray-casting threads (0: all cores); the output does not depend on it")
+          ->capture_default_str();
+      app.add_option("--out", a->out,
+                     "Output directory (written as OUT.partial, renamed when complete)")
           ->required();
       app.add_flag("--overwrite", a->overwrite, "Replace an existing output directory");
-      app.add_flag("--exact", a->exact, "No range noise, dropout or pose noise (for tests and figures)");
+      app.add_flag("--exact", a->exact,
+                   "No range noise, dropout or pose noise (for tests and figures)");
       return [a] {
         lde::sim::SimOptions o = lde::sim::default_options(a->preset, a->seed);
         if (a->sequences) o.sequences = *a->sequences;
@@ -50,8 +56,8 @@ lde::cli::Register reg{
         w.overwrite = a->overwrite;
         for (const auto& [k, v] : dataset.attributes()) w.attributes[k] = v;
         lde::io::write_native_dataset(dataset, a->out, w);
-        std::printf("wrote %zu frames (%d sequences × %d, preset %s, seed %llu) to %s\n", dataset.size(),
-                    o.sequences, o.frames_per_sequence, o.preset.c_str(),
+        std::printf("wrote %zu frames (%d sequences × %d, preset %s, seed %llu) to %s\n",
+                    dataset.size(), o.sequences, o.frames_per_sequence, o.preset.c_str(),
                     static_cast<unsigned long long>(o.seed), a->out.c_str());
         return 0;
       };

@@ -69,17 +69,15 @@ RayScene::RayScene(const std::vector<TriangleMesh>& meshes, const RayScene* inst
     impl_->materials.push_back(m.materials);
     if (m.empty()) continue;  // keeps geometry ids aligned with `meshes`
     RTCGeometry g = rtcNewGeometry(d, RTC_GEOMETRY_TYPE_TRIANGLE);
-    auto* v = static_cast<float*>(rtcSetNewGeometryBuffer(g, RTC_BUFFER_TYPE_VERTEX, 0,
-                                                          RTC_FORMAT_FLOAT3, 3 * sizeof(float),
-                                                          m.vertices.size()));
+    auto* v = static_cast<float*>(rtcSetNewGeometryBuffer(
+        g, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, 3 * sizeof(float), m.vertices.size()));
     for (std::size_t k = 0; k < m.vertices.size(); ++k) {
       v[3 * k] = m.vertices[k].x();
       v[3 * k + 1] = m.vertices[k].y();
       v[3 * k + 2] = m.vertices[k].z();
     }
-    auto* idx = static_cast<unsigned*>(rtcSetNewGeometryBuffer(g, RTC_BUFFER_TYPE_INDEX, 0,
-                                                               RTC_FORMAT_UINT3, 3 * sizeof(unsigned),
-                                                               m.triangles.size()));
+    auto* idx = static_cast<unsigned*>(rtcSetNewGeometryBuffer(
+        g, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, 3 * sizeof(unsigned), m.triangles.size()));
     for (std::size_t k = 0; k < m.triangles.size(); ++k)
       for (int c = 0; c < 3; ++c) idx[3 * k + c] = m.triangles[k][c];
     rtcCommitGeometry(g);
@@ -130,8 +128,9 @@ ScanResult scan(const RayScene& scene, const core::LidarSpec& lidar,
   const double dropout = options.noise ? lidar.dropout : 0.0;
   const double i_sigma = options.noise ? options.intensity_noise : 0.0;
 
-  int threads = options.threads > 0 ? options.threads
-                                    : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  int threads = options.threads > 0
+                    ? options.threads
+                    : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   threads = std::min(threads, beams);
 
   std::vector<std::vector<float>> beam_points(beams);
@@ -147,7 +146,8 @@ ScanResult scan(const RayScene& scene, const core::LidarSpec& lidar,
   };
   const auto resolve = [&](unsigned geom_id, unsigned inst_id, unsigned prim_id, float t, float nx,
                            float ny, float nz) -> Hit {
-    if (inst_id != RTC_INVALID_GEOMETRY_ID) return {t, -1, &stat->materials[geom_id][prim_id], {nx, ny, nz}};
+    if (inst_id != RTC_INVALID_GEOMETRY_ID)
+      return {t, -1, &stat->materials[geom_id][prim_id], {nx, ny, nz}};
     const int g = static_cast<int>(geom_id);
     return {t, g, &top.materials[g][prim_id], {nx, ny, nz}};
   };
@@ -195,8 +195,9 @@ ScanResult scan(const RayScene& scene, const core::LidarSpec& lidar,
       rtcIntersect16(valid, top.scene.get(), &ctx16, &packet);
       for (int k = 0; k < n; ++k) {
         if (packet.hit.geomID[k] == RTC_INVALID_GEOMETRY_ID) continue;
-        Hit h = resolve(packet.hit.geomID[k], packet.hit.instID[0][k], packet.hit.primID[k],
-                        packet.ray.tfar[k], packet.hit.Ng_x[k], packet.hit.Ng_y[k], packet.hit.Ng_z[k]);
+        Hit h =
+            resolve(packet.hit.geomID[k], packet.hit.instID[0][k], packet.hit.primID[k],
+                    packet.ray.tfar[k], packet.hit.Ng_x[k], packet.hit.Ng_y[k], packet.hit.Ng_z[k]);
         bool found = true;
         // Rare: the ray goes on past its first surface; follow it alone.
         for (int attempt = 0; passes(h, rng); ++attempt) {
@@ -259,7 +260,8 @@ ScanResult scan(const RayScene& scene, const core::LidarSpec& lidar,
   std::size_t total = 0;
   for (const auto& bp : beam_points) total += bp.size();
   result.cloud.xyzi.reserve(total);
-  for (const auto& bp : beam_points) result.cloud.xyzi.insert(result.cloud.xyzi.end(), bp.begin(), bp.end());
+  for (const auto& bp : beam_points)
+    result.cloud.xyzi.insert(result.cloud.xyzi.end(), bp.begin(), bp.end());
   result.hits.assign(n_geom, 0);
   for (const auto& c : counts)
     for (std::size_t g = 0; g < n_geom; ++g) result.hits[g] += c[g];

@@ -40,7 +40,8 @@ void TriangleMesh::append(const TriangleMesh& other, const Eigen::Affine3f& T) {
   const auto base = static_cast<std::uint32_t>(vertices.size());
   vertices.reserve(vertices.size() + other.vertices.size());
   for (const auto& v : other.vertices) vertices.push_back(T * v);
-  for (const auto& t : other.triangles) triangles.push_back({t[0] + base, t[1] + base, t[2] + base});
+  for (const auto& t : other.triangles)
+    triangles.push_back({t[0] + base, t[1] + base, t[2] + base});
   materials.insert(materials.end(), other.materials.begin(), other.materials.end());
 }
 
@@ -65,14 +66,15 @@ TriangleMesh make_loft(const Poly& bottom, float z0, const Poly& top, float z1, 
     m.triangles.push_back({i, n + j, n + i});
   }
   for (std::uint32_t k = 1; k + 1 < n; ++k) {
-    m.triangles.push_back({0, k + 1, k});              // bottom, facing down
-    m.triangles.push_back({n, n + k, n + k + 1});      // top, facing up
+    m.triangles.push_back({0, k + 1, k});          // bottom, facing down
+    m.triangles.push_back({n, n + k, n + k + 1});  // top, facing up
   }
   m.materials.assign(m.triangles.size(), material);
   return m;
 }
 
-TriangleMesh make_box(float x0, float x1, float y0, float y1, float z0, float z1, Material material) {
+TriangleMesh make_box(float x0, float x1, float y0, float y1, float z0, float z1,
+                      Material material) {
   const Poly r{{x0, y0}, {x1, y0}, {x1, y1}, {x0, y1}};
   return make_loft(r, z0, r, z1, material);
 }
@@ -87,7 +89,8 @@ TriangleMesh make_cylinder(float cx, float cy, float radius, float z0, float z1,
   return make_loft(p, z0, p, z1, material);
 }
 
-TriangleMesh make_ellipsoid(const Eigen::Vector3f& c, float rx, float ry, float rz, Material material) {
+TriangleMesh make_ellipsoid(const Eigen::Vector3f& c, float rx, float ry, float rz,
+                            Material material) {
   constexpr int kSlices = 8, kStacks = 5;
   TriangleMesh m;
   m.vertices.emplace_back(c + Eigen::Vector3f(0, 0, rz));  // 0: top pole
@@ -167,24 +170,24 @@ TriangleMesh make_vehicle_mesh(const std::string& type, float l, float w, float 
   // Passenger shapes: a body with chamfered corners and a rounded shoulder, then a narrower
   // glass cabin (a frustum) whose roof is the top of the box.
   struct Shape {
-    float belt;                     // shoulder height / h
-    float base_rear, base_front;    // cabin base, fraction of l from the centre
-    float roof_rear, roof_front;    // cabin roof
+    float belt;                   // shoulder height / h
+    float base_rear, base_front;  // cabin base, fraction of l from the centre
+    float roof_rear, roof_front;  // cabin roof
   };
-  Shape s{0.60f, -0.36f, 0.20f, -0.28f, 0.02f};          // car (sedan)
+  Shape s{0.60f, -0.36f, 0.20f, -0.28f, 0.02f};  // car (sedan)
   if (type == "suv") s = {0.58f, -0.45f, 0.18f, -0.44f, 0.0f};
   if (type == "van") s = {0.42f, -0.49f, 0.30f, -0.48f, 0.16f};
   const float belt = s.belt * h;
   const float shoulder = belt - std::min(0.12f, 0.25f * (belt - clearance));
   const Poly foot = chamfered_rect(x0, x1, y0, y1, std::min(0.45f, 0.1f * l), cy);
-  const Poly shoulder_top = chamfered_rect(x0 + 0.08f, x1 - 0.15f, y0 + 0.06f, y1 - 0.06f,
-                                           std::min(0.45f, 0.1f * l), cy);
+  const Poly shoulder_top =
+      chamfered_rect(x0 + 0.08f, x1 - 0.15f, y0 + 0.06f, y1 - 0.06f, std::min(0.45f, 0.1f * l), cy);
   m.append(make_loft(foot, clearance, foot, shoulder, body));
   m.append(make_loft(foot, shoulder, shoulder_top, belt, body));
-  const Poly cabin_base = chamfered_rect(s.base_rear * l, s.base_front * l, y0 + 0.1f, y1 - 0.1f,
-                                         0.1f, 0.15f);
-  const Poly cabin_roof = chamfered_rect(s.roof_rear * l, s.roof_front * l, y0 + 0.22f,
-                                         y1 - 0.22f, 0.1f, 0.12f);
+  const Poly cabin_base =
+      chamfered_rect(s.base_rear * l, s.base_front * l, y0 + 0.1f, y1 - 0.1f, 0.1f, 0.15f);
+  const Poly cabin_roof =
+      chamfered_rect(s.roof_rear * l, s.roof_front * l, y0 + 0.22f, y1 - 0.22f, 0.1f, 0.12f);
   m.append(make_loft(cabin_base, belt, cabin_roof, h, glass));
   return centred(m);
 }

@@ -21,9 +21,7 @@ core::LidarSpec spinning(int beams, double top_deg, double bottom_deg, double ra
 }
 
 // Pedestrians are the same in every domain (occluders and distractors, not evaluated).
-ActorType pedestrian() {
-  return {"pedestrian", 1.0, {0.5, 0.08}, {0.6, 0.08}, {1.72, 0.08}};
-}
+ActorType pedestrian() { return {"pedestrian", 1.0, {0.5, 0.08}, {0.6, 0.08}, {1.72, 0.08}}; }
 
 Preset make_source() {
   Preset p;
@@ -60,7 +58,8 @@ Preset make_v2xsim() {
   // SUV/van/truck mix l≈N(4.9,0.6) w≈N(2.0,0.15) h≈N(1.75,0.2) (DESIGN §5): one overall
   // distribution, the type named from the drawn length (type_by_length).
   p.vehicle_types = {{"mix", 1.0, {4.9, 0.6}, {2.0, 0.15}, {1.75, 0.2}}};
-  p.type_by_length = {{5.0, "suv"}, {5.6, "van"}, {std::numeric_limits<double>::infinity(), "truck"}};
+  p.type_by_length = {
+      {5.0, "suv"}, {5.6, "van"}, {std::numeric_limits<double>::infinity(), "truck"}};
   p.block_min_m = 50.0;  // blocks 50–80 m
   p.block_max_m = 80.0;
   p.moving_per_100m_lane = 7.5;  // 50 % denser traffic

@@ -13,7 +13,7 @@ namespace lde::sim {
 namespace {
 
 constexpr std::size_t kCachedSequences = 4;  // sequence worlds kept (frames are read in order)
-constexpr double kCullMargin_m = 10.0;       // actors this far past every agent's range are left out
+constexpr double kCullMargin_m = 10.0;  // actors this far past every agent's range are left out
 constexpr double kPi = 3.14159265358979323846;
 
 }  // namespace
@@ -34,7 +34,8 @@ SimOptions default_options(const std::string& name, std::uint64_t seed) {
 
 SimOptions parse_sim_spec(const std::string& spec) {
   const std::string prefix = "sim:";
-  if (spec.rfind(prefix, 0) != 0) throw UsageError("'" + spec + "' is not a sim:PRESET[:SEED] spec");
+  if (spec.rfind(prefix, 0) != 0)
+    throw UsageError("'" + spec + "' is not a sim:PRESET[:SEED] spec");
   const std::string rest = spec.substr(prefix.size());
   const auto colon = rest.find(':');
   const std::string name = rest.substr(0, colon);
@@ -43,7 +44,8 @@ SimOptions parse_sim_spec(const std::string& spec) {
     const std::string s = rest.substr(colon + 1);
     const auto [ptr, ec] = std::from_chars(s.data(), s.data() + s.size(), seed);
     if (s.empty() || ec != std::errc() || ptr != s.data() + s.size())
-      throw UsageError("'" + spec + "': the seed must be a non-negative integer (sim:PRESET[:SEED])");
+      throw UsageError("'" + spec +
+                       "': the seed must be a non-negative integer (sim:PRESET[:SEED])");
   }
   return default_options(name, seed);
 }
@@ -63,7 +65,8 @@ SimDataset::SimDataset(SimOptions options) : options_(std::move(options)) {
 SimDataset::~SimDataset() = default;
 
 core::DatasetInfo SimDataset::info() const {
-  return {fmt::format("sim:{}:{}", preset_->name, options_.seed), preset_->name, preset_->bev_range};
+  return {fmt::format("sim:{}:{}", preset_->name, options_.seed), preset_->name,
+          preset_->bev_range};
 }
 
 std::size_t SimDataset::size() const {
@@ -114,8 +117,8 @@ SimDataset::CacheEntry SimDataset::cached(int s) const {
   CacheEntry e;
   e.sequence = s;
   const double duration = options_.frames_per_sequence / kFrameRateHz;
-  auto world = std::make_shared<SequenceWorld>(
-      generate_sequence(*preset_, options_.seed, s, duration));
+  auto world =
+      std::make_shared<SequenceWorld>(generate_sequence(*preset_, options_.seed, s, duration));
   auto scene = std::make_shared<StaticScene>();
   scene->scene = std::make_unique<RayScene>(std::vector<TriangleMesh>{world->static_mesh});
   e.world = std::move(world);
@@ -128,7 +131,8 @@ SimDataset::CacheEntry SimDataset::cached(int s) const {
 
 std::shared_ptr<const SequenceWorld> SimDataset::sequence(int s) const {
   if (s < 0 || s >= options_.sequences)
-    throw UsageError(fmt::format("simulator: sequence {} out of range [0, {})", s, options_.sequences));
+    throw UsageError(
+        fmt::format("simulator: sequence {} out of range [0, {})", s, options_.sequences));
   return cached(s).world;
 }
 
@@ -137,7 +141,8 @@ namespace {
 std::vector<int> actors_in_frame(const SequenceWorld& w, double t) {
   std::vector<std::pair<Eigen::Vector2d, double>> eyes;
   for (int a = 0; a < static_cast<int>(w.agents.size()); ++a)
-    eyes.emplace_back(w.sensor_pose(a, t).translation().head<2>(), w.agents[a].lidar.range_m + kCullMargin_m);
+    eyes.emplace_back(w.sensor_pose(a, t).translation().head<2>(),
+                      w.agents[a].lidar.range_m + kCullMargin_m);
   std::vector<int> out;
   for (int i = 0; i < static_cast<int>(w.actors.size()); ++i) {
     const Eigen::Vector2d c = w.actors[i].start + w.actors[i].velocity * t;
@@ -154,7 +159,8 @@ std::vector<int> actors_in_frame(const SequenceWorld& w, double t) {
 }  // namespace
 
 FrameWorld SimDataset::frame_world(std::size_t i) const {
-  if (i >= size()) throw UsageError(fmt::format("simulator: frame {} out of range [0, {})", i, size()));
+  if (i >= size())
+    throw UsageError(fmt::format("simulator: frame {} out of range [0, {})", i, size()));
   const int s = static_cast<int>(i / options_.frames_per_sequence);
   const int f = static_cast<int>(i % options_.frames_per_sequence);
   FrameWorld fw;
@@ -165,7 +171,8 @@ FrameWorld SimDataset::frame_world(std::size_t i) const {
 }
 
 core::Frame SimDataset::frame(std::size_t i) const {
-  if (i >= size()) throw UsageError(fmt::format("simulator: frame {} out of range [0, {})", i, size()));
+  if (i >= size())
+    throw UsageError(fmt::format("simulator: frame {} out of range [0, {})", i, size()));
   const int s = static_cast<int>(i / options_.frames_per_sequence);
   const int f = static_cast<int>(i % options_.frames_per_sequence);
   const CacheEntry entry = cached(s);
@@ -196,8 +203,8 @@ core::Frame SimDataset::frame(std::size_t i) const {
       const auto it = std::find(ids.begin(), ids.end(), spec.actor);
       if (it != ids.end()) so.exclude_geometry = static_cast<int>(it - ids.begin());
     }
-    const std::uint64_t seed = derive_seed({w.seed, 3, static_cast<std::uint64_t>(f),
-                                            static_cast<std::uint64_t>(a)});
+    const std::uint64_t seed =
+        derive_seed({w.seed, 3, static_cast<std::uint64_t>(f), static_cast<std::uint64_t>(a)});
     ScanResult r = scan(scene, spec.lidar, T_true, seed, so);
     core::AgentFrame af;
     af.id = a;
@@ -205,9 +212,11 @@ core::Frame SimDataset::frame(std::size_t i) const {
     af.lidar = spec.lidar;
     af.cloud = std::move(r.cloud);
     af.T_world_from_sensor = T_true;
-    if (a > 0 && options_.noise && (preset_->pose_noise_xy_m > 0 || preset_->pose_noise_yaw_deg > 0)) {
+    if (a > 0 && options_.noise &&
+        (preset_->pose_noise_xy_m > 0 || preset_->pose_noise_yaw_deg > 0)) {
       // The broadcast pose of the other agents is noisy (calibration / localisation error).
-      Rng rng(derive_seed({w.seed, 4, static_cast<std::uint64_t>(f), static_cast<std::uint64_t>(a)}));
+      Rng rng(
+          derive_seed({w.seed, 4, static_cast<std::uint64_t>(f), static_cast<std::uint64_t>(a)}));
       const double dx = rng.normal(0.0, preset_->pose_noise_xy_m);
       const double dy = rng.normal(0.0, preset_->pose_noise_xy_m);
       const double dyaw = rng.normal(0.0, preset_->pose_noise_yaw_deg * kPi / 180.0);

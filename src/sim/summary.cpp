@@ -35,7 +35,8 @@ SplitSummary summarize_split(const core::Dataset& dataset, const std::string& sp
   std::vector<std::size_t> idx = dataset.split(split);
   if (options.max_frames > 0 && idx.size() > options.max_frames) {
     std::vector<std::size_t> sub;
-    for (std::size_t k = 0; k < options.max_frames; ++k) sub.push_back(idx[k * idx.size() / options.max_frames]);
+    for (std::size_t k = 0; k < options.max_frames; ++k)
+      sub.push_back(idx[k * idx.size() / options.max_frames]);
     idx = std::move(sub);
   }
   SplitSummary s;
@@ -56,8 +57,10 @@ SplitSummary summarize_split(const core::Dataset& dataset, const std::string& sp
     agents += f.agents.size();
     for (std::size_t a = 0; a < f.agents.size(); ++a) {
       const double n = static_cast<double>(f.agents[a].cloud.size());
-      if (a == 0) learner_pts += n;
-      else other_pts += n, other_n += 1;
+      if (a == 0)
+        learner_pts += n;
+      else
+        other_pts += n, other_n += 1;
       auto& k = by_kind[std::string(core::to_string(f.agents[a].kind))];
       k.first += n;
       ++k.second;
@@ -89,7 +92,8 @@ SplitSummary summarize_split(const core::Dataset& dataset, const std::string& sp
   s.agents_per_frame = agents / n;
   s.learner_points = learner_pts / n;
   s.other_points = other_n > 0 ? other_pts / other_n : 0.0;
-  for (const auto& [k, v] : by_kind) s.points_by_kind[k] = v.first / std::max<std::size_t>(1, v.second);
+  for (const auto& [k, v] : by_kind)
+    s.points_by_kind[k] = v.first / std::max<std::size_t>(1, v.second);
   s.vehicles_per_frame = vehicles / n;
   s.pedestrians_per_frame = pedestrians / n;
   s.in_range = in_range / n;

@@ -1,9 +1,9 @@
 #include "lde/sim/world.hpp"
 
-#include <algorithm>
-#include <cmath>
 #include <fmt/format.h>
 
+#include <algorithm>
+#include <cmath>
 #include <numeric>
 
 #include "lde/core/error.hpp"
@@ -17,23 +17,23 @@ constexpr double kPi = 3.14159265358979323846;
 
 // Town layout constants (metres unless noted). Not in the preset table because they do not differ
 // between domains.
-constexpr double kCurbHeight = 0.15;         // sidewalks and blocks are raised by a curb
-constexpr double kCrosswalk = 2.0;           // stop line distance beyond the crossing road's curb
-constexpr double kGroundMargin = 400.0;      // ground plane beyond the road grid
-constexpr double kLaneExtension = 60.0;      // moving lanes extend past the grid
+constexpr double kCurbHeight = 0.15;     // sidewalks and blocks are raised by a curb
+constexpr double kCrosswalk = 2.0;       // stop line distance beyond the crossing road's curb
+constexpr double kGroundMargin = 400.0;  // ground plane beyond the road grid
+constexpr double kLaneExtension = 60.0;  // moving lanes extend past the grid
 constexpr double kTreeFromCurb = 1.2;
 constexpr double kPoleFromCurb = 0.4;
 constexpr double kPedLaneFromCurb[2] = {2.1, 3.0};  // two walking lanes, one per direction
-constexpr double kParkFromCurb = 0.15;       // gap between a parked car and the curb
-constexpr double kParkSlack = 0.6;           // free length between parked cars (min)
-constexpr double kParkedMaxWidth = 2.45;     // wider vehicles do not fit the parking strip
-constexpr double kParkBlockMargin = 6.0;     // no parking this far past a stop line
-constexpr double kOpenBlockProbability = 0.12;  // a block without buildings (plaza / park)
+constexpr double kParkFromCurb = 0.15;              // gap between a parked car and the curb
+constexpr double kParkSlack = 0.6;                  // free length between parked cars (min)
+constexpr double kParkedMaxWidth = 2.45;            // wider vehicles do not fit the parking strip
+constexpr double kParkBlockMargin = 6.0;            // no parking this far past a stop line
+constexpr double kOpenBlockProbability = 0.12;      // a block without buildings (plaza / park)
 constexpr int kMaxQueue = 4;
 constexpr double kSpeedMin = 7.0, kSpeedMax = 13.0;  // m/s per lane: 25–47 km/h urban traffic
 constexpr double kLaneHeadingSdDeg = 1.0;  // lane keeping: heading off the lane direction (σ, °)
 constexpr double kParkedHeadingSdDeg = 0.5;
-constexpr double kMinGap = 4.0;            // m between moving vehicles in a lane (at least)
+constexpr double kMinGap = 4.0;              // m between moving vehicles in a lane (at least)
 constexpr double kLearnerFromCentre = 80.0;  // the learner starts this close to the town centre
 constexpr double kRsuAheadMin = 15.0, kRsuAheadMax = 60.0;  // dair: intersection ahead (m)
 constexpr int kMaxAttempts = 25;
@@ -95,7 +95,8 @@ double exponential(Rng& rng, double mean) { return -mean * std::log(1.0 - rng.un
 
 class Builder {
  public:
-  Builder(const Preset& p, std::uint64_t seed, double duration) : p_(p), rng_(seed), duration_(duration) {
+  Builder(const Preset& p, std::uint64_t seed, double duration)
+      : p_(p), rng_(seed), duration_(duration) {
     half_road_ = p.lanes_per_direction * p.lane_width_m + p.parking_width_m;
     stop_dist_ = half_road_ + kCrosswalk;
   }
@@ -163,7 +164,8 @@ class Builder {
             const double centre = s + 0.5 * d.l;
             if (centre + 0.5 * d.l > hi_g) break;
             add_vehicle(w, d, Motion::moving, on_road(green, c, centre, lateral),
-                        unit(green, dir) * speed, heading(green, dir) + heading_jitter(kLaneHeadingSdDeg));
+                        unit(green, dir) * speed,
+                        heading(green, dir) + heading_jitter(kLaneHeadingSdDeg));
             s = centre + 0.5 * d.l + kMinGap + exponential(rng_, std::max(1.0, spacing - 8.5));
           }
         }
@@ -176,7 +178,8 @@ class Builder {
           const double stop = green_roads[k] - dir * stop_dist_;
           // The previous intersection behind the queue bounds it.
           const bool has_prev = dir > 0 ? k > 0 : k + 1 < green_roads.size();
-          const double prev = has_prev ? green_roads[dir > 0 ? k - 1 : k + 1] + dir * stop_dist_ : 0;
+          const double prev =
+              has_prev ? green_roads[dir > 0 ? k - 1 : k + 1] + dir * stop_dist_ : 0;
           for (int lane = 0; lane < p_.lanes_per_direction; ++lane) {
             const double lateral = side_sign(1 - green, dir) * (lane + 0.5) * p_.lane_width_m;
             const int n = std::min(kMaxQueue, rng_.poisson(p_.queue_mean));
@@ -185,8 +188,9 @@ class Builder {
               VehicleDraw d = draw_vehicle(p_, rng_);
               const double rear = front - dir * d.l;
               if (has_prev && dir * (rear - prev) < 2.0) break;
-              add_vehicle(w, d, Motion::queued, on_road(1 - green, c, front - dir * 0.5 * d.l, lateral),
-                          {0, 0}, heading(1 - green, dir) + heading_jitter(kLaneHeadingSdDeg));
+              add_vehicle(w, d, Motion::queued,
+                          on_road(1 - green, c, front - dir * 0.5 * d.l, lateral), {0, 0},
+                          heading(1 - green, dir) + heading_jitter(kLaneHeadingSdDeg));
               front = rear - dir * rng_.uniform(1.5, 3.0);
             }
           }
@@ -217,7 +221,8 @@ class Builder {
               }
               const double centre = s + 0.5 * kParkSlack + 0.5 * d.l;
               if (centre + 0.5 * d.l > b) break;
-              const double lateral = side_sign(axis, dir) * (half_road_ - kParkFromCurb - 0.5 * d.w);
+              const double lateral =
+                  side_sign(axis, dir) * (half_road_ - kParkFromCurb - 0.5 * d.w);
               const double yaw = heading(axis, dir) + heading_jitter(kParkedHeadingSdDeg);
               add_vehicle(w, d, Motion::parked, on_road(axis, c, centre, lateral), {0, 0}, yaw);
               s = centre + 0.5 * d.l + 0.5 * kParkSlack + rng_.uniform(0.0, 1.0);
@@ -234,10 +239,10 @@ class Builder {
 
  private:
   struct Sidewalk {
-    int axis;        // runs along x (0) or y (1)
-    double curb;     // the curb line coordinate (y for axis 0, x for axis 1)
-    int inward;      // +1/−1: direction from the curb into the block
-    double a, b;     // extent along the axis
+    int axis;     // runs along x (0) or y (1)
+    double curb;  // the curb line coordinate (y for axis 0, x for axis 1)
+    int inward;   // +1/−1: direction from the curb into the block
+    double a, b;  // extent along the axis
   };
 
   double heading_jitter(double sd_deg) { return rng_.truncated_normal(0.0, sd_deg * kPi / 180.0); }
@@ -276,7 +281,8 @@ class Builder {
     sidewalks_.push_back({0, y1, -1, x0, x1});
     sidewalks_.push_back({1, x0, +1, y0, y1});
     sidewalks_.push_back({1, x1, -1, y0, y1});
-    for (int s = static_cast<int>(sidewalks_.size()) - 4; s < static_cast<int>(sidewalks_.size()); ++s)
+    for (int s = static_cast<int>(sidewalks_.size()) - 4; s < static_cast<int>(sidewalks_.size());
+         ++s)
       add_street_furniture(w, sidewalks_[s]);
 
     // Lots: rows of buildings along the four edges, with gaps; some blocks are open.
@@ -297,11 +303,14 @@ class Builder {
         if (width < 8.0) break;
         const double setback = rng_.uniform(0.0, 2.0);
         const double depth = rng_.uniform(8.0, std::max(8.5, max_depth - setback));
-        const double height = rng_.bernoulli(0.2) ? rng_.uniform(20.0, 40.0) : rng_.uniform(5.0, 18.0);
+        const double height =
+            rng_.bernoulli(0.2) ? rng_.uniform(20.0, 40.0) : rng_.uniform(5.0, 18.0);
         const double e0 = edge + inward * setback, e1 = edge + inward * (setback + depth);
         Building bd{};
-        if (axis == 0) bd = {s, s + width, std::min(e0, e1), std::max(e0, e1), height};
-        else bd = {std::min(e0, e1), std::max(e0, e1), s, s + width, height};
+        if (axis == 0)
+          bd = {s, s + width, std::min(e0, e1), std::max(e0, e1), height};
+        else
+          bd = {std::min(e0, e1), std::max(e0, e1), s, s + width, height};
         add_building(w, bd);
         used = std::max(used, setback + depth);
         s += width;
@@ -311,7 +320,8 @@ class Builder {
     };
     const double used_south = row(0, ly0, +1, lx0, lx1);
     const double used_north = row(0, ly1, -1, lx0, lx1);
-    const double a = ly0 + std::max(used_south, 0.0) + 1.0, b = ly1 - std::max(used_north, 0.0) - 1.0;
+    const double a = ly0 + std::max(used_south, 0.0) + 1.0,
+                 b = ly1 - std::max(used_north, 0.0) - 1.0;
     if (b - a > 10.0) {
       row(1, lx0, +1, a, b);
       row(1, lx1, -1, a, b);
@@ -332,14 +342,14 @@ class Builder {
     const double crown_r = rng_.uniform(1.2, 1.8);
     const double crown_rz = crown_r * rng_.uniform(1.0, 1.4);
     const float base = static_cast<float>(kCurbHeight);
-    w.static_mesh.append(make_cylinder(static_cast<float>(p.x()), static_cast<float>(p.y()),
-                                       static_cast<float>(trunk_r), base,
-                                       base + static_cast<float>(trunk_h + 0.5 * crown_rz), 6, kBark));
-    w.static_mesh.append(make_ellipsoid(
-        Eigen::Vector3f(static_cast<float>(p.x()), static_cast<float>(p.y()),
-                        base + static_cast<float>(trunk_h + 0.8 * crown_rz)),
-        static_cast<float>(crown_r), static_cast<float>(crown_r), static_cast<float>(crown_rz),
-        {kCrownReflectivity, kCrownPorosity}));
+    w.static_mesh.append(make_cylinder(
+        static_cast<float>(p.x()), static_cast<float>(p.y()), static_cast<float>(trunk_r), base,
+        base + static_cast<float>(trunk_h + 0.5 * crown_rz), 6, kBark));
+    w.static_mesh.append(
+        make_ellipsoid(Eigen::Vector3f(static_cast<float>(p.x()), static_cast<float>(p.y()),
+                                       base + static_cast<float>(trunk_h + 0.8 * crown_rz)),
+                       static_cast<float>(crown_r), static_cast<float>(crown_r),
+                       static_cast<float>(crown_rz), {kCrownReflectivity, kCrownPorosity}));
     w.town.trees.emplace_back(p.x(), p.y(), crown_r);
   }
 
@@ -461,7 +471,9 @@ class Builder {
     if (learners.empty()) return false;
     const int learner = learners[rng_.uniform_int(0, static_cast<int>(learners.size()) - 1)];
     const Actor& L = w.actors[learner];
-    const auto pos = [](const Actor& a, double t) -> Eigen::Vector2d { return a.start + a.velocity * t; };
+    const auto pos = [](const Actor& a, double t) -> Eigen::Vector2d {
+      return a.start + a.velocity * t;
+    };
 
     AgentSpec ego;
     ego.kind = core::AgentKind::vehicle;
@@ -511,16 +523,17 @@ class Builder {
           centre_line = c;
         }
       }
-      const Eigen::Vector2d centre = green == 0 ? Eigen::Vector2d(best, centre_line)
-                                                : Eigen::Vector2d(centre_line, best);
+      const Eigen::Vector2d centre =
+          green == 0 ? Eigen::Vector2d(best, centre_line) : Eigen::Vector2d(centre_line, best);
       const double sx = rng_.bernoulli(0.5) ? 1 : -1, sy = rng_.bernoulli(0.5) ? 1 : -1;
       const Eigen::Vector2d corner = centre + Eigen::Vector2d(sx, sy) * (half_road_ + 1.5);
-      const double yaw = std::atan2(-sy, -sx) +
-                         rng_.uniform(-1.0, 1.0) * p_.rsu_yaw_jitter_deg * kPi / 180.0;
+      const double yaw =
+          std::atan2(-sy, -sx) + rng_.uniform(-1.0, 1.0) * p_.rsu_yaw_jitter_deg * kPi / 180.0;
       AgentSpec rsu;
       rsu.kind = core::AgentKind::infrastructure;
       rsu.lidar = p_.rsu_lidar;
-      rsu.rsu_pose = core::make_pose(corner.x(), corner.y(), p_.rsu_lidar.mount_height_m, 0, 0, yaw);
+      rsu.rsu_pose =
+          core::make_pose(corner.x(), corner.y(), p_.rsu_lidar.mount_height_m, 0, 0, yaw);
       w.agents.push_back(rsu);
       // Its pole, just behind the sensor and below it.
       const Eigen::Vector2d back = corner - 0.4 * Eigen::Vector2d(std::cos(yaw), std::sin(yaw));
@@ -567,7 +580,8 @@ SequenceWorld generate_sequence(const Preset& preset, std::uint64_t seed, int se
   w.index = sequence;
   w.name = fmt::format("seq{:04d}", sequence);
   w.preset = &preset;
-  w.seed = derive_seed({hash_string(preset.name.c_str()), seed, static_cast<std::uint64_t>(sequence)});
+  w.seed =
+      derive_seed({hash_string(preset.name.c_str()), seed, static_cast<std::uint64_t>(sequence)});
   Builder town_builder(preset, derive_seed({w.seed, 1}), duration_s);
   town_builder.build_town(w);
   const TriangleMesh town_mesh = w.static_mesh;

@@ -31,7 +31,8 @@ class Canvas {
  public:
   Canvas(const core::BevRange& r, const BevRenderOptions& o) : r_(r), o_(o) {
     width_ = static_cast<int>(std::ceil((r.x_max - r.x_min + 2 * o.margin_m) * o.pixels_per_m));
-    map_height_ = static_cast<int>(std::ceil((r.y_max - r.y_min + 2 * o.margin_m) * o.pixels_per_m));
+    map_height_ =
+        static_cast<int>(std::ceil((r.y_max - r.y_min + 2 * o.margin_m) * o.pixels_per_m));
     height_ = map_height_ + std::max(0, o.legend_height_px);
     surface_.reset(cairo_image_surface_create(CAIRO_FORMAT_ARGB32, width_, height_));
     if (cairo_surface_status(surface_.get()) != CAIRO_STATUS_SUCCESS)
@@ -56,8 +57,10 @@ class Canvas {
   void polygon(const std::vector<Eigen::Vector2d>& pts) const {
     for (std::size_t i = 0; i < pts.size(); ++i) {
       const Eigen::Vector2d q = px(pts[i]);
-      if (i == 0) cairo_move_to(cr(), q.x(), q.y());
-      else cairo_line_to(cr(), q.x(), q.y());
+      if (i == 0)
+        cairo_move_to(cr(), q.x(), q.y());
+      else
+        cairo_line_to(cr(), q.x(), q.y());
     }
     cairo_close_path(cr());
   }
@@ -97,8 +100,8 @@ class Canvas {
 
 Eigen::Vector3d agent_colour(int i) {
   static const Eigen::Vector3d kPalette[] = {
-      {0.12, 0.35, 0.95}, {0.9, 0.45, 0.0}, {0.65, 0.15, 0.75}, {0.0, 0.65, 0.7},
-      {0.85, 0.1, 0.5},   {0.45, 0.35, 0.2}, {0.3, 0.6, 0.1},   {0.2, 0.2, 0.2}};
+      {0.12, 0.35, 0.95}, {0.9, 0.45, 0.0},  {0.65, 0.15, 0.75}, {0.0, 0.65, 0.7},
+      {0.85, 0.1, 0.5},   {0.45, 0.35, 0.2}, {0.3, 0.6, 0.1},    {0.2, 0.2, 0.2}};
   return kPalette[static_cast<std::size_t>(std::max(i, 0)) % std::size(kPalette)];
 }
 
@@ -107,7 +110,8 @@ void render_bev_png(const BevScene& scene, const std::filesystem::path& out,
   if (!scene.frame || scene.frame->agents.empty())
     throw UsageError("render: the scene has no frame or no learner agent");
   if (!(o.pixels_per_m > 0) || o.pixels_per_m > 50)
-    throw UsageError(fmt::format("render: pixels per metre must be in (0, 50] (got {})", o.pixels_per_m));
+    throw UsageError(
+        fmt::format("render: pixels per metre must be in (0, 50] (got {})", o.pixels_per_m));
   const core::Frame& frame = *scene.frame;
   const Eigen::Isometry3d T_learner_from_world = frame.learner().T_world_from_sensor.inverse();
   Canvas cv(scene.range, o);
@@ -128,14 +132,16 @@ void render_bev_png(const BevScene& scene, const std::filesystem::path& out,
   // Blocks (everything off the road), then building footprints.
   for (const auto& bl : scene.blocks_world) {
     std::vector<Eigen::Vector2d> local;
-    for (const auto& p : bl) local.push_back((T_learner_from_world * Eigen::Vector3d(p.x(), p.y(), 0)).head<2>());
+    for (const auto& p : bl)
+      local.push_back((T_learner_from_world * Eigen::Vector3d(p.x(), p.y(), 0)).head<2>());
     cv.polygon(local);
     cairo_set_source_rgb(cr, 0.93, 0.92, 0.88);
     cairo_fill(cr);
   }
   for (const auto& fp : scene.footprints_world) {
     std::vector<Eigen::Vector2d> local;
-    for (const auto& p : fp) local.push_back((T_learner_from_world * Eigen::Vector3d(p.x(), p.y(), 0)).head<2>());
+    for (const auto& p : fp)
+      local.push_back((T_learner_from_world * Eigen::Vector3d(p.x(), p.y(), 0)).head<2>());
     cv.polygon(local);
     cairo_set_source_rgb(cr, 0.86, 0.86, 0.89);
     cairo_fill_preserve(cr);
@@ -153,7 +159,8 @@ void render_bev_png(const BevScene& scene, const std::filesystem::path& out,
   }
   // Ranges of the agents (circle, or the sector of a fixed-FoV sensor).
   std::vector<Eigen::Isometry3d> T_learner_from_agent;
-  for (const auto& a : frame.agents) T_learner_from_agent.push_back(T_learner_from_world * a.T_world_from_sensor);
+  for (const auto& a : frame.agents)
+    T_learner_from_agent.push_back(T_learner_from_world * a.T_world_from_sensor);
   if (o.draw_ranges) {
     for (std::size_t i = 0; i < frame.agents.size(); ++i) {
       const auto& a = frame.agents[i];
@@ -228,16 +235,17 @@ void render_bev_png(const BevScene& scene, const std::filesystem::path& out,
     cairo_set_line_width(cr, 1.0);
     cairo_stroke(cr);
     const Eigen::Vector2d s = cv.px(c + 2.5 * l);
-    const std::string label = i == 0 ? "learner" : (frame.agents[i].kind == core::AgentKind::infrastructure
-                                                          ? fmt::format("RSU {}", i)
-                                                          : fmt::format("CAV {}", i));
+    const std::string label = i == 0 ? "learner"
+                                     : (frame.agents[i].kind == core::AgentKind::infrastructure
+                                            ? fmt::format("RSU {}", i)
+                                            : fmt::format("CAV {}", i));
     cv.text(s.x(), s.y(), label, 12, {0, 0, 0});
   }
 
   // The legend strip below the map: title, line styles, agent colours, scale bar.
   const std::string title =
-      o.title.empty() ? fmt::format("{} frame {}  ({} agents, {} objects)", frame.sequence, frame.index,
-                                    frame.agents.size(), frame.objects.size())
+      o.title.empty() ? fmt::format("{} frame {}  ({} agents, {} objects)", frame.sequence,
+                                    frame.index, frame.agents.size(), frame.objects.size())
                       : o.title;
   cairo_reset_clip(cr);
   const double top = cv.map_height();
@@ -277,9 +285,11 @@ void render_bev_png(const BevScene& scene, const std::filesystem::path& out,
     cv.colour(agent_colour(static_cast<int>(i)));
     cairo_rectangle(cr, x, y - 9, 9, 9);
     cairo_fill(cr);
-    const std::string s = i == 0 ? "learner points"
-                                 : fmt::format("{} {} points",
-                                               frame.agents[i].kind == core::AgentKind::infrastructure ? "RSU" : "CAV", i);
+    const std::string s =
+        i == 0 ? "learner points"
+               : fmt::format(
+                     "{} {} points",
+                     frame.agents[i].kind == core::AgentKind::infrastructure ? "RSU" : "CAV", i);
     cv.text(x + 12, y, s, 11, {0, 0, 0});
     cairo_text_extents_t ext;
     cairo_text_extents(cr, s.c_str(), &ext);

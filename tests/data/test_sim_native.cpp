@@ -18,7 +18,8 @@ namespace {
 namespace fs = std::filesystem;
 
 fs::path temp_root() {
-  const fs::path p = fs::temp_directory_path() / ("lde_test_sim_native_" + std::to_string(::getpid()));
+  const fs::path p =
+      fs::temp_directory_path() / ("lde_test_sim_native_" + std::to_string(::getpid()));
   fs::remove_all(p);
   fs::create_directories(p);
   return p;

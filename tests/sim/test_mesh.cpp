@@ -22,8 +22,10 @@ void expect_tight(const TriangleMesh& m, float l, float w, float h, const std::s
 
 TEST(Mesh, VehicleMeshesAreTightInTheirBox) {
   for (const std::string type : {"car", "suv", "van", "truck", "bus", "unknown"}) {
-    for (const auto& [l, w, h] : std::vector<std::array<float, 3>>{
-             {4.37f, 1.83f, 1.47f}, {5.61f, 2.04f, 1.93f}, {3.6f, 1.62f, 1.31f}, {11.3f, 2.55f, 3.21f}}) {
+    for (const auto& [l, w, h] : std::vector<std::array<float, 3>>{{4.37f, 1.83f, 1.47f},
+                                                                   {5.61f, 2.04f, 1.93f},
+                                                                   {3.6f, 1.62f, 1.31f},
+                                                                   {11.3f, 2.55f, 3.21f}}) {
       const TriangleMesh m = make_vehicle_mesh(type, l, w, h, 0.5f);
       expect_tight(m, l, w, h, type);
     }

@@ -27,7 +27,8 @@ void expect_same_frame(const core::Frame& a, const core::Frame& b) {
   ASSERT_EQ(a.agents.size(), b.agents.size());
   for (std::size_t i = 0; i < a.agents.size(); ++i) {
     EXPECT_EQ(a.agents[i].cloud, b.agents[i].cloud);
-    EXPECT_TRUE(a.agents[i].T_world_from_sensor.matrix() == b.agents[i].T_world_from_sensor.matrix());
+    EXPECT_TRUE(a.agents[i].T_world_from_sensor.matrix() ==
+                b.agents[i].T_world_from_sensor.matrix());
     EXPECT_EQ(a.agents[i].lidar, b.agents[i].lidar);
   }
   ASSERT_EQ(a.objects.size(), b.objects.size());
@@ -65,7 +66,8 @@ TEST(SimDataset, SizeSplitsAndInfo) {
   EXPECT_THROW((void)ds.split("bogus"), UsageError);
   EXPECT_EQ(ds.info().name, "sim:source:5");
   EXPECT_EQ(ds.info().domain, "source");
-  EXPECT_EQ(SimDataset(small("dair")).info().bev_range, (core::BevRange{-100.8, 100.8, -40.0, 40.0}));
+  EXPECT_EQ(SimDataset(small("dair")).info().bev_range,
+            (core::BevRange{-100.8, 100.8, -40.0, 40.0}));
   EXPECT_THROW((void)ds.frame(30), UsageError);
   // The default sizes give the other stages enough data.
   EXPECT_GE(SimDataset(default_options("source")).size(), 500u);
@@ -149,8 +151,8 @@ TEST(SimWorld, NoVehicleOverlapsAnotherOrABuilding) {
       const SequenceWorld w = generate_sequence(preset(name), 3, s, 5.0);
       std::vector<core::Box3D> buildings;
       for (const auto& b : w.town.buildings)
-        buildings.push_back({0.5 * (b.x0 + b.x1), 0.5 * (b.y0 + b.y1), 0.5 * b.height_m, b.x1 - b.x0,
-                             b.y1 - b.y0, b.height_m, 0.0});
+        buildings.push_back({0.5 * (b.x0 + b.x1), 0.5 * (b.y0 + b.y1), 0.5 * b.height_m,
+                             b.x1 - b.x0, b.y1 - b.y0, b.height_m, 0.0});
       for (double t : {0.0, 2.5, 5.0}) {
         std::vector<core::Box3D> boxes;
         for (const auto& a : w.actors) boxes.push_back(a.box(t));
@@ -159,10 +161,12 @@ TEST(SimWorld, NoVehicleOverlapsAnotherOrABuilding) {
             if ((boxes[i].center() - boxes[j].center()).head<2>().norm() > 15.0) continue;
             EXPECT_FALSE(bev_overlap(boxes[i], boxes[j]))
                 << name << " seq " << s << " t " << t << ": actors " << w.actors[i].id << " ("
-                << w.actors[i].type << ") and " << w.actors[j].id << " (" << w.actors[j].type << ")";
+                << w.actors[i].type << ") and " << w.actors[j].id << " (" << w.actors[j].type
+                << ")";
           }
           for (const auto& b : buildings) {
-            if (std::abs(boxes[i].x - b.x) > 0.5 * b.l + 8 || std::abs(boxes[i].y - b.y) > 0.5 * b.w + 8)
+            if (std::abs(boxes[i].x - b.x) > 0.5 * b.l + 8 ||
+                std::abs(boxes[i].y - b.y) > 0.5 * b.w + 8)
               continue;
             EXPECT_FALSE(bev_overlap(boxes[i], b)) << name << " actor " << w.actors[i].id;
           }
@@ -199,7 +203,8 @@ TEST(SimWorld, EveryMeshLiesInsideItsBoxAndTouchesIt) {
       }
     }
   }
-  for (const std::string t : {"car", "van", "truck", "bus", "pedestrian"}) EXPECT_TRUE(types.count(t)) << t;
+  for (const std::string t : {"car", "van", "truck", "bus", "pedestrian"})
+    EXPECT_TRUE(types.count(t)) << t;
 }
 
 TEST(SimDataset, HitCountsAgreeWithTheClouds) {
@@ -212,8 +217,9 @@ TEST(SimDataset, HitCountsAgreeWithTheClouds) {
     std::size_t total_hits = 0, learner_seen = 0;
     for (const auto& ob : f.objects) {
       ASSERT_EQ(ob.points_per_agent.size(), f.agents.size());
-      const core::Box3D grown{ob.box_world.x, ob.box_world.y, ob.box_world.z, ob.box_world.l + 2e-3,
-                              ob.box_world.w + 2e-3, ob.box_world.h + 2e-3, ob.box_world.yaw};
+      const core::Box3D grown{ob.box_world.x,        ob.box_world.y,        ob.box_world.z,
+                              ob.box_world.l + 2e-3, ob.box_world.w + 2e-3, ob.box_world.h + 2e-3,
+                              ob.box_world.yaw};
       const double floor_z = ob.box_world.z - 0.5 * ob.box_world.h;
       for (std::size_t a = 0; a < f.agents.size(); ++a) {
         std::uint32_t inside = 0, inside_above_ground = 0;
@@ -264,7 +270,8 @@ TEST(SimDataset, FrameContents) {
   const core::Frame g = SimDataset(exact).frame(1);
   EXPECT_TRUE(f.agents[0].T_world_from_sensor.isApprox(g.agents[0].T_world_from_sensor, 1e-12));
   const double shift = (f.agents[1].T_world_from_sensor.translation() -
-                        g.agents[1].T_world_from_sensor.translation()).norm();
+                        g.agents[1].T_world_from_sensor.translation())
+                           .norm();
   EXPECT_GT(shift, 0.0);
   EXPECT_LT(shift, 1.5);
 }

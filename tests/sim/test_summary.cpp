@@ -40,10 +40,10 @@ class TwoFrames final : public core::Dataset {
     auto pts = [&](std::uint32_t a, std::uint32_t b) {
       return two ? std::vector<std::uint32_t>{a, b} : std::vector<std::uint32_t>{a};
     };
-    f.objects.push_back(vehicle(1, "car", 100, 30, 4.0, pts(5, 9)));    // in range, seen by both
-    f.objects.push_back(vehicle(2, "truck", 90, 10, 8.0, pts(0, 3)));   // in range, only the RSU
-    f.objects.push_back(vehicle(3, "car", 100, 45, 5.0, pts(0, 0)));    // in range (x 45), unseen
-    f.objects.push_back(vehicle(4, "car", 130, 30, 4.5, pts(2, 2)));    // y = −30: out of range
+    f.objects.push_back(vehicle(1, "car", 100, 30, 4.0, pts(5, 9)));   // in range, seen by both
+    f.objects.push_back(vehicle(2, "truck", 90, 10, 8.0, pts(0, 3)));  // in range, only the RSU
+    f.objects.push_back(vehicle(3, "car", 100, 45, 5.0, pts(0, 0)));   // in range (x 45), unseen
+    f.objects.push_back(vehicle(4, "car", 130, 30, 4.5, pts(2, 2)));   // y = −30: out of range
     core::Object ped;
     ped.id = 9;
     ped.cls = core::ObjectClass::pedestrian;

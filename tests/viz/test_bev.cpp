@@ -27,7 +27,8 @@ core::Frame scene_frame() {
   learner.T_world_from_sensor = core::make_pose(100, 50, 1.9, 0, 0, 0.3);
   learner.lidar.range_m = 30;
   // A dense patch of points 10 m ahead, 1 m above the ground.
-  for (int i = 0; i < 400; ++i) learner.cloud.push_back(10.0f + 0.01f * (i % 20), 0.01f * (i / 20), -0.9f, 0.5f);
+  for (int i = 0; i < 400; ++i)
+    learner.cloud.push_back(10.0f + 0.01f * (i % 20), 0.01f * (i / 20), -0.9f, 0.5f);
   f.agents.push_back(learner);
   core::AgentFrame cav;
   cav.id = 1;
@@ -38,7 +39,8 @@ core::Frame scene_frame() {
   o.id = 4;
   o.type = "car";
   // A car 20 m to the learner's left, seen by the learner.
-  o.box_world = core::Box3D{0, 20, 0.75, 4.4, 1.8, 1.5, 0.1}.transformed(learner.T_world_from_sensor);
+  o.box_world =
+      core::Box3D{0, 20, 0.75, 4.4, 1.8, 1.5, 0.1}.transformed(learner.T_world_from_sensor);
   o.points_per_agent = {12, 0};
   f.objects.push_back(o);
   return f;
@@ -79,7 +81,8 @@ TEST(Bev, DrawsPointsBoxesAndPredictionsWhereTheyAre) {
   EXPECT_EQ(pic.width(), (60 + 8) * 5);
   EXPECT_EQ(pic.height(), (50 + 8) * 5 + o.legend_height_px);
   const auto px = [&](double x, double y) {
-    return std::array<int, 2>{static_cast<int>((x + 30 + 4) * 5), static_cast<int>((25 + 4 - y) * 5)};
+    return std::array<int, 2>{static_cast<int>((x + 30 + 4) * 5),
+                              static_cast<int>((25 + 4 - y) * 5)};
   };
   // The learner's points at (10.1, 0.1): blue dominates.
   auto p = px(10.1, 0.1);
@@ -116,8 +119,10 @@ TEST(Bev, FootprintsAreInTheLearnerFrame) {
   scene.range = {-30, 30, -25, 25};
   // A building whose world footprint covers the learner's (−20, −10) in its own frame.
   const Eigen::Vector3d w = f.learner().T_world_from_sensor * Eigen::Vector3d(-20, -10, 0);
-  scene.footprints_world.push_back(
-      {{w.x() - 3, w.y() - 3}, {w.x() + 3, w.y() - 3}, {w.x() + 3, w.y() + 3}, {w.x() - 3, w.y() + 3}});
+  scene.footprints_world.push_back({{w.x() - 3, w.y() - 3},
+                                    {w.x() + 3, w.y() - 3},
+                                    {w.x() + 3, w.y() + 3},
+                                    {w.x() - 3, w.y() + 3}});
   BevRenderOptions o;
   o.pixels_per_m = 5;
   o.margin_m = 4;

@@ -34,16 +34,16 @@ class RayScene {
 };
 
 struct ScanOptions {
-  int threads = 0;           // 0: hardware concurrency
-  bool noise = true;         // range noise and dropout from the LidarSpec (off: exact returns)
+  int threads = 0;                // 0: hardware concurrency
+  bool noise = true;              // range noise and dropout from the LidarSpec (off: exact returns)
   double intensity_noise = 0.02;  // σ of additive intensity noise (dimensionless)
-  int exclude_geometry = -1;      // a geometry of the top scene its own rays ignore (the agent's body)
+  int exclude_geometry = -1;  // a geometry of the top scene its own rays ignore (the agent's body)
 };
 
 struct ScanResult {
-  core::PointCloud cloud;                   // sensor frame, beam-major order
-  std::vector<std::uint32_t> hits;          // points kept per geometry of the top scene
-  std::uint64_t rays = 0;                   // rays cast (beams × steps)
+  core::PointCloud cloud;           // sensor frame, beam-major order
+  std::vector<std::uint32_t> hits;  // points kept per geometry of the top scene
+  std::uint64_t rays = 0;           // rays cast (beams × steps)
 };
 
 /// Casts one scan of `lidar` from `T_world_from_sensor` into `scene`. `seed` fixes noise, dropout

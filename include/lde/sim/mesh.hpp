@@ -35,12 +35,14 @@ struct TriangleMesh {
 TriangleMesh make_loft(const std::vector<Eigen::Vector2f>& bottom, float z0,
                        const std::vector<Eigen::Vector2f>& top, float z1, Material material);
 /// An axis-aligned box [x0,x1]×[y0,y1]×[z0,z1].
-TriangleMesh make_box(float x0, float x1, float y0, float y1, float z0, float z1, Material material);
+TriangleMesh make_box(float x0, float x1, float y0, float y1, float z0, float z1,
+                      Material material);
 /// A vertical `sides`-gon cylinder (vertices on the circle at angles k·2π/sides).
 TriangleMesh make_cylinder(float cx, float cy, float radius, float z0, float z1, int sides,
                            Material material);
 /// A low-poly ellipsoid (radii rx, ry, rz) around `c`.
-TriangleMesh make_ellipsoid(const Eigen::Vector3f& c, float rx, float ry, float rz, Material material);
+TriangleMesh make_ellipsoid(const Eigen::Vector3f& c, float rx, float ry, float rz,
+                            Material material);
 
 /// Vehicle shapes by type: car, suv, van, truck, bus (unknown names use car).
 /// The mesh is in the vehicle frame with the origin at the centre of its tight box: x forward,

@@ -19,8 +19,8 @@ struct Normal {
 
 /// One vehicle (or pedestrian) type: its share of the mix and its size distribution (metres).
 struct ActorType {
-  std::string name;     // car, van, suv, truck, bus, pedestrian
-  double share = 1.0;   // relative frequency within its class
+  std::string name;    // car, van, suv, truck, bus, pedestrian
+  double share = 1.0;  // relative frequency within its class
   Normal length_m, width_m, height_m;
 };
 
@@ -30,7 +30,7 @@ struct Preset {
   std::string role;
 
   // Agents (DESIGN §5 table).
-  int min_cavs = 2;           // connected vehicles including the learner
+  int min_cavs = 2;  // connected vehicles including the learner
   int max_cavs = 5;
   bool roadside_unit = false;  // dair: one RSU at an intersection
   double cav_range_m = 70.0;   // CAVs stay within this distance of the learner (OpenCOOD)
@@ -52,13 +52,13 @@ struct Preset {
   ActorType pedestrian_type;
 
   // Town.
-  double block_min_m = 70.0;   // block edge length range
+  double block_min_m = 70.0;  // block edge length range
   double block_max_m = 100.0;
   int lanes_per_direction = 1;  // 2-lane roads: 1 each way
   double lane_width_m = 3.5;
   double parking_width_m = 2.4;  // parking strip along each curb
   double sidewalk_width_m = 3.5;
-  int blocks_per_side = 5;       // town = blocks_per_side² blocks
+  int blocks_per_side = 5;  // town = blocks_per_side² blocks
 
   // Traffic and clutter densities.
   double moving_per_100m_lane = 5.0;  // moving vehicles per 100 m of green lane

@@ -21,23 +21,23 @@ struct SizeStats {
 
 struct SplitSummary {
   std::string split;
-  std::size_t frames = 0;      // frames summarised
+  std::size_t frames = 0;  // frames summarised
   std::size_t sequences = 0;
   double agents_per_frame = 0;
-  double learner_points = 0;   // mean points in the learner's scan
-  double other_points = 0;     // mean points per scan of the other agents (0 when none)
+  double learner_points = 0;  // mean points in the learner's scan
+  double other_points = 0;    // mean points per scan of the other agents (0 when none)
   std::map<std::string, double> points_by_kind;  // vehicle / infrastructure: mean per scan
   double vehicles_per_frame = 0;
   double pedestrians_per_frame = 0;
   // Vehicles inside the learner's BEV range, per frame: all, seen (≥ min_points) by the learner,
   // seen by any agent.
   double in_range = 0, seen_by_learner = 0, seen_by_any = 0;
-  double learner_over_any = 0;  // Σ seen_by_learner / Σ seen_by_any
+  double learner_over_any = 0;             // Σ seen_by_learner / Σ seen_by_any
   std::map<std::string, SizeStats> sizes;  // "vehicle" (all types), then per type
 };
 
 struct SummaryOptions {
-  std::size_t max_frames = 0;  // per split, evenly spaced; 0 = every frame
+  std::size_t max_frames = 0;    // per split, evenly spaced; 0 = every frame
   std::uint32_t min_points = 1;  // "seen": at least this many points (DESIGN §11)
   ProgressOptions progress;
 };

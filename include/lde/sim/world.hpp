@@ -60,7 +60,7 @@ struct Actor {
 /// An agent: a CAV (an actor) or the roadside unit.
 struct AgentSpec {
   core::AgentKind kind = core::AgentKind::vehicle;
-  int actor = -1;                 // index into SequenceWorld::actors (CAVs), -1 for the RSU
+  int actor = -1;  // index into SequenceWorld::actors (CAVs), -1 for the RSU
   Eigen::Isometry3d rsu_pose = Eigen::Isometry3d::Identity();  // T_world_from_sensor (RSU)
   core::LidarSpec lidar;
 };

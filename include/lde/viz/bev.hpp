@@ -16,13 +16,13 @@
 namespace lde::viz {
 
 struct BevRenderOptions {
-  double pixels_per_m = 8.0;   // picture scale
-  double margin_m = 6.0;       // drawn beyond the BEV range on every side
-  double ground_z_m = 0.35;    // world z below which points are drawn faint (ground)
+  double pixels_per_m = 8.0;  // picture scale
+  double margin_m = 6.0;      // drawn beyond the BEV range on every side
+  double ground_z_m = 0.35;   // world z below which points are drawn faint (ground)
   double point_size_px = 1.6;
-  bool draw_ranges = true;     // each agent's LiDAR range circle / sector
-  std::string title;           // drawn in the legend strip; empty: sequence and frame
-  int legend_height_px = 64;   // a strip below the map holds title, legend and scale bar
+  bool draw_ranges = true;    // each agent's LiDAR range circle / sector
+  std::string title;          // drawn in the legend strip; empty: sequence and frame
+  int legend_height_px = 64;  // a strip below the map holds title, legend and scale bar
 };
 
 struct BevPrediction {
@@ -33,7 +33,7 @@ struct BevPrediction {
 /// What one picture shows.
 struct BevScene {
   const core::Frame* frame = nullptr;
-  core::BevRange range;  // learner frame
+  core::BevRange range;                                        // learner frame
   std::vector<std::vector<Eigen::Vector2d>> footprints_world;  // buildings, world frame
   std::vector<std::vector<Eigen::Vector2d>> blocks_world;      // kerbed blocks (sidewalks, lots)
   std::vector<BevPrediction> predictions;
