@@ -510,6 +510,15 @@ core::Frame read_native_frame(const fs::path& frame_dir) {
 }
 
 NativeDataset::NativeDataset(fs::path dir) : dir_(std::move(dir)) {
+  try {
+    load_index();
+  } catch (const YAML::Exception& e) {
+    // Anything the field checks below did not anticipate (a non-scalar key, ...).
+    throw DataError((dir_ / kDatasetFile).string(), "", std::string("malformed YAML: ") + e.what());
+  }
+}
+
+void NativeDataset::load_index() {
   const fs::path yaml_path = dir_ / kDatasetFile;
   const std::string file = yaml_path.string();
   std::error_code ec;

@@ -303,6 +303,9 @@ TEST_F(NativeCorruption, DatasetYamlErrors) {
   replace_in(yaml, yaml_text, "\"s0\", \"s1\"", "\"s0\", \"s9\"");
   EXPECT_EQ(data_error([&] { NativeDataset d(dir); }).field(), "splits.train.sequences[1]");
 
+  replace_in(yaml, yaml_text, "attributes:\n", "attributes:\n  ? [a, b]\n  : x\n");
+  EXPECT_NE(std::string(data_error([&] { NativeDataset d(dir); }).what()).find("malformed YAML"), std::string::npos);
+
   write_text(yaml, "format: [unclosed\n");
   EXPECT_NE(std::string(data_error([&] { NativeDataset d(dir); }).what()).find("malformed YAML"), std::string::npos);
 

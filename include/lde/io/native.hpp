@@ -51,6 +51,8 @@ class NativeDataset final : public core::Dataset {
   std::vector<std::size_t> split_indices(const std::string& name) const override;
 
  private:
+  void load_index();  // reads and validates dataset.yaml
+
   std::filesystem::path dir_;
   core::DatasetInfo info_;
   std::map<std::string, std::string> attributes_;
