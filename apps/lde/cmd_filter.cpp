@@ -84,6 +84,7 @@ int run(FilterArgs& a) {
   }
   std::map<std::string, std::size_t> by_key;
   for (std::size_t k = 0; k < labels.frames.size(); ++k) {
+    // read_detections rejects a frame listed twice, so every key is unique here.
     by_key[key_of(labels.frames[k].sequence, labels.frames[k].index)] = k;
   }
 

@@ -88,6 +88,13 @@ head -c 300 "$T/any.json" > "$T/trunc.json"
 check "truncated labels" 3 "trunc.json" -- "$LDE" filter --labels "$T/trunc.json" --data "$T/ds" --out "$T/x.json"
 sed 's/"coordinates": "learner"/"coordinates": "world"/' "$T/any.json" > "$T/world.json"
 check "world coordinates" 3 "world.json: coordinates" -- "$LDE" filter --labels "$T/world.json" --data "$T/ds" --split all --out "$T/x.json"
+python3 - "$T/any.json" "$T/dup.json" <<'PY' 2>/dev/null || echo '{}' > "$T/dup.json"
+import json, sys
+d = json.load(open(sys.argv[1])); d["frames"].append(d["frames"][0]); json.dump(d, open(sys.argv[2], "w"))
+PY
+if command -v python3 >/dev/null; then
+  check "duplicate frame" 3 "dup.json: frames\[3\]" -- "$LDE" filter --labels "$T/dup.json" --data "$T/ds" --split all --out "$T/x.json"
+fi
 check "bad eps" 2 "eps.eps_min" -- "$LDE" filter --labels "$T/any.json" --data "$T/ds" --out "$T/x.json" --eps-min 0.99
 check "bad voxel" 2 "voxel_size_m" -- "$LDE" filter --labels "$T/any.json" --data "$T/ds" --out "$T/x.json" --voxel 0
 check "bad range" 2 "--range" -- "$LDE" filter --labels "$T/any.json" --data "$T/ds" --out "$T/x.json" --range -5
