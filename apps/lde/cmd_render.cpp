@@ -7,6 +7,7 @@
 
 #include "command.hpp"
 #include "lde/core/error.hpp"
+#include "lde/core/log.hpp"
 #include "lde/data/open.hpp"
 #include "lde/io/detections.hpp"
 #include "lde/io/native.hpp"
@@ -102,6 +103,9 @@ lde::cli::Register reg{
           const lde::io::DetectionSet set = lde::io::read_detections(a->pred);
           if (const auto* fd = set.find(frame.sequence, frame.index)) {
             for (const auto& d : fd->boxes) scene.predictions.push_back({d.box, d.score});
+          } else {
+            lde::log().warn("{}: no frame ({}, {}) in the predictions; drawing none", a->pred,
+                            frame.sequence, frame.index);
           }
           n_pred = scene.predictions.size();
         }
