@@ -145,7 +145,26 @@ MckpSolution greedy_mckp(const MckpInstance& inst) {
   // where every key has the same byte skipped; ties keep the input order, which is made
   // (group, owner) ascending first — the tie rule of DESIGN §8.
   const std::size_t n = inst.items.size();
-  std::vector<std::uint32_t> idx(n);
+  struct Key {
+    std::uint64_t rank;  // ascending rank = descending η
+    std::uint32_t idx;
+  };
+  // Per-thread scratch, reused across calls: fresh ~0.7 MB per call on dense maps cost more in
+  // page faults (glibc returns it to the OS) than the planning itself.
+  struct Scratch {
+    std::vector<std::uint32_t> idx;
+    std::vector<Key> keys, tmp;
+    std::vector<std::size_t> order;
+  };
+  thread_local Scratch scratch;
+  auto& idx = scratch.idx;
+  auto& keys = scratch.keys;
+  auto& tmp = scratch.tmp;
+  auto& order = scratch.order;
+  idx.resize(n);
+  keys.resize(n);
+  tmp.resize(n);
+  order.resize(n);
   for (std::size_t i = 0; i < n; ++i) idx[i] = static_cast<std::uint32_t>(i);
   const auto by_group_owner = [&](std::uint32_t a, std::uint32_t b) {
     const auto &ia = inst.items[a], &ib = inst.items[b];
@@ -153,11 +172,6 @@ MckpSolution greedy_mckp(const MckpInstance& inst) {
   };
   if (!std::is_sorted(idx.begin(), idx.end(), by_group_owner))
     std::stable_sort(idx.begin(), idx.end(), by_group_owner);
-  struct Key {
-    std::uint64_t rank;  // ascending rank = descending η
-    std::uint32_t idx;
-  };
-  std::vector<Key> keys(n), tmp(n);
   for (std::size_t k = 0; k < n; ++k) {
     const auto& it = inst.items[idx[k]];
     const double eta = it.value / inst.seconds(it.owner, it.bytes);  // η ≥ 0
@@ -172,8 +186,7 @@ MckpSolution greedy_mckp(const MckpInstance& inst) {
     for (const Key& key : keys) tmp[count[(key.rank >> shift) & 0xff]++] = key;
     keys.swap(tmp);
   }
-  std::vector<std::size_t> order(keys.size());
-  for (std::size_t k = 0; k < keys.size(); ++k) order[k] = keys[k].idx;
+  for (std::size_t k = 0; k < n; ++k) order[k] = keys[k].idx;
   return take_in_order(inst, order, /*exclusive_groups=*/true);
 }
 

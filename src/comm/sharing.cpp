@@ -77,7 +77,11 @@ struct Planner {
   }
   /// Every (CAV, cell) with a positive gap, in (cell, CAV) order (greedy's tie order).
   void add_positive() {
-    inst.items.reserve(static_cast<std::size_t>(in.cavs.size()) * part.cells());
+    std::size_t n = 0;
+    for (const auto& u : util)
+      n += static_cast<std::size_t>(
+          std::count_if(u.begin(), u.end(), [](double v) { return v > 0; }));
+    inst.items.reserve(n);
     for (std::uint32_t c = 0; c < part.cells(); ++c)
       for (std::uint32_t k = 0; k < in.cavs.size(); ++k)
         if (util[k][c] > 0) add(k, c);
