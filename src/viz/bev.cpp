@@ -258,20 +258,33 @@ void render_bev_png(const BevScene& scene, const std::filesystem::path& out,
   cairo_line_to(cr, cv.width(), top + 0.5);
   cairo_stroke(cr);
   cv.text(10, top + 17, title, 13, {0, 0, 0});
+  // Legend items flow left to right and wrap to the next row.
   double x = 10, y = top + 37;
+  const auto place = [&](const std::string& s, double lead) {
+    cairo_select_font_face(cr, "sans-serif", CAIRO_FONT_SLANT_NORMAL, CAIRO_FONT_WEIGHT_NORMAL);
+    cairo_set_font_size(cr, 11);
+    cairo_text_extents_t ext;
+    cairo_text_extents(cr, s.c_str(), &ext);
+    const double w = lead + ext.x_advance + 14;
+    if (x > 10 && x + w > cv.width() - 6) {
+      x = 10;
+      y += 17;
+    }
+    const double at = x;
+    x += w;
+    return at;
+  };
   const auto legend_line = [&](const Eigen::Vector3d& c, bool dashed, const std::string& s) {
+    const double at = place(s, 26);
     cv.colour(c);
     cairo_set_line_width(cr, 2.0);
     const double dash[] = {3.0, 2.5};
     cairo_set_dash(cr, dash, dashed ? 2 : 0, 0);
-    cairo_move_to(cr, x, y - 4);
-    cairo_line_to(cr, x + 22, y - 4);
+    cairo_move_to(cr, at, y - 4);
+    cairo_line_to(cr, at + 22, y - 4);
     cairo_stroke(cr);
     cairo_set_dash(cr, nullptr, 0, 0);
-    cv.text(x + 26, y, s, 11, {0, 0, 0});
-    cairo_text_extents_t ext;
-    cairo_text_extents(cr, s.c_str(), &ext);
-    x += 26 + ext.x_advance + 14;
+    cv.text(at + 26, y, s, 11, {0, 0, 0});
   };
   legend_line(kGtSeen, false, "GT seen by learner");
   legend_line(kGtSeen, true, "GT seen only by others");
@@ -279,31 +292,27 @@ void render_bev_png(const BevScene& scene, const std::filesystem::path& out,
   legend_line(kPedestrian, false, "pedestrian");
   legend_line({0.35, 0.35, 0.35}, false, "learner BEV range");
   if (!scene.predictions.empty()) legend_line(kPrediction, false, "prediction");
-  x = 10;
-  y = top + 55;
   for (std::size_t i = 0; i < frame.agents.size() && i < 8; ++i) {
-    cv.colour(agent_colour(static_cast<int>(i)));
-    cairo_rectangle(cr, x, y - 9, 9, 9);
-    cairo_fill(cr);
     const std::string s =
         i == 0 ? "learner points"
                : fmt::format(
                      "{} {} points",
                      frame.agents[i].kind == core::AgentKind::infrastructure ? "RSU" : "CAV", i);
-    cv.text(x + 12, y, s, 11, {0, 0, 0});
-    cairo_text_extents_t ext;
-    cairo_text_extents(cr, s.c_str(), &ext);
-    x += 12 + ext.x_advance + 14;
+    const double at = place(s, 12);
+    cv.colour(agent_colour(static_cast<int>(i)));
+    cairo_rectangle(cr, at, y - 9, 9, 9);
+    cairo_fill(cr);
+    cv.text(at + 12, y, s, 11, {0, 0, 0});
   }
-  {
+  {  // Scale bar, in the title row on the right.
     const double bar_m = 20.0;
-    const double x0 = cv.width() - 20 - bar_m * cv.scale(), y0 = top + 50;
+    const double x0 = cv.width() - 20 - bar_m * cv.scale(), y0 = top + 16;
     cairo_set_source_rgb(cr, 0, 0, 0);
     cairo_set_line_width(cr, 3.0);
     cairo_move_to(cr, x0, y0);
     cairo_line_to(cr, x0 + bar_m * cv.scale(), y0);
     cairo_stroke(cr);
-    cv.text(x0, y0 - 6, "20 m", 12, {0, 0, 0});
+    cv.text(x0 - 40, y0 + 4, "20 m", 12, {0, 0, 0});
   }
 
   cairo_surface_flush(cv.surface());

@@ -22,7 +22,7 @@ struct BevRenderOptions {
   double point_size_px = 1.6;
   bool draw_ranges = true;    // each agent's LiDAR range circle / sector
   std::string title;          // drawn in the legend strip; empty: sequence and frame
-  int legend_height_px = 64;  // a strip below the map holds title, legend and scale bar
+  int legend_height_px = 80;  // a strip below the map holds title, legend and scale bar
 };
 
 struct BevPrediction {
