@@ -8,13 +8,15 @@
 
 namespace {
 
-std::vector<lde::eval::EvalFrame> make_frames(std::size_t n_frames, std::size_t n_det, std::size_t n_gt) {
+std::vector<lde::eval::EvalFrame> make_frames(std::size_t n_frames, std::size_t n_det,
+                                              std::size_t n_gt) {
   std::mt19937 rng(7);
   std::uniform_real_distribution<double> pos(-51.2, 51.2), yaw(-3.14159, 3.14159), noise(-0.6, 0.6);
   std::uniform_real_distribution<double> u(0.0, 1.0);
   std::vector<lde::eval::EvalFrame> frames(n_frames);
   for (auto& f : frames) {
-    for (std::size_t i = 0; i < n_gt; ++i) f.gt.push_back({pos(rng), pos(rng), -1.0, 4.5, 1.9, 1.6, yaw(rng)});
+    for (std::size_t i = 0; i < n_gt; ++i)
+      f.gt.push_back({pos(rng), pos(rng), -1.0, 4.5, 1.9, 1.6, yaw(rng)});
     for (std::size_t i = 0; i < n_det; ++i) {
       lde::core::Box3D b;
       if (i < n_gt && u(rng) < 0.8) {  // a noisy hit
@@ -33,7 +35,8 @@ std::vector<lde::eval::EvalFrame> make_frames(std::size_t n_frames, std::size_t 
 }
 
 void BM_EvaluateAp(benchmark::State& state) {
-  const auto frames = make_frames(1000, static_cast<std::size_t>(state.range(0)), static_cast<std::size_t>(state.range(1)));
+  const auto frames = make_frames(1000, static_cast<std::size_t>(state.range(0)),
+                                  static_cast<std::size_t>(state.range(1)));
   lde::eval::EvalOptions opt;  // AP@0.3/0.5/0.7, overall + 3 distance bands
   for (auto _ : state) {
     auto r = lde::eval::evaluate(frames, opt);

@@ -34,12 +34,16 @@ using nlohmann::json;
 using nlohmann::ordered_json;
 
 int run(const EvalArgs& a) {
-  if (a.pred.empty() == a.model.empty()) throw lde::UsageError("give exactly one of --pred P.json and --model MODEL");
-  if (a.gt.empty() == a.data.empty()) throw lde::UsageError("give exactly one of --gt G.json and --data DIR");
-  if (!a.model.empty() && a.data.empty()) throw lde::UsageError("--model needs --data (the frames to run it on)");
+  if (a.pred.empty() == a.model.empty())
+    throw lde::UsageError("give exactly one of --pred P.json and --model MODEL");
+  if (a.gt.empty() == a.data.empty())
+    throw lde::UsageError("give exactly one of --gt G.json and --data DIR");
+  if (!a.model.empty() && a.data.empty())
+    throw lde::UsageError("--model needs --data (the frames to run it on)");
   if (!a.model.empty() && !lde::cli::model_predictor()) {
-    throw lde::UsageError("--model: this lde was built without LibTorch (LDE_WITH_TORCH=OFF); "
-                          "run the detector elsewhere and pass --pred");
+    throw lde::UsageError(
+        "--model: this lde was built without LibTorch (LDE_WITH_TORCH=OFF); "
+        "run the detector elsewhere and pass --pred");
   }
 
   // Ground truth.
@@ -99,17 +103,20 @@ int run(const EvalArgs& a) {
   std::fputs(lde::eval::format_table(result).c_str(), stdout);
   std::printf("ground truth: %s; predictions: %s\n", gt_source.c_str(), pred_source.c_str());
   if (stats.frames_without_predictions || stats.dropped_out_of_range || stats.ignored_other_class) {
-    std::printf("%zu GT frames without a prediction entry (no detections); %zu predictions outside the "
-                "BEV range dropped; %zu boxes of another class ignored\n",
-                stats.frames_without_predictions, stats.dropped_out_of_range, stats.ignored_other_class);
+    std::printf(
+        "%zu GT frames without a prediction entry (no detections); %zu predictions outside the "
+        "BEV range dropped; %zu boxes of another class ignored\n",
+        stats.frames_without_predictions, stats.dropped_out_of_range, stats.ignored_other_class);
   }
 
   if (!a.json_out.empty()) {
     ordered_json protocol;
     protocol["class"] = pairing.cls;
     protocol["ground_truth"] = gt_protocol;
-    protocol["bev_range"] = range ? ordered_json(lde::cli::range_to_json(*range)) : ordered_json(nullptr);
-    protocol["predictions_outside_range"] = range ? "dropped (centre outside bev_range)" : "kept (no range known)";
+    protocol["bev_range"] =
+        range ? ordered_json(lde::cli::range_to_json(*range)) : ordered_json(nullptr);
+    protocol["predictions_outside_range"] =
+        range ? "dropped (centre outside bev_range)" : "kept (no range known)";
     ordered_json j = lde::eval::to_json(result, protocol);
     j["inputs"] = {{"pred", pred_source},
                    {"gt", gt_source},
@@ -122,31 +129,40 @@ int run(const EvalArgs& a) {
 }
 
 lde::cli::Register reg{
-    "eval", "AP@0.3/0.5/0.7, recall/precision and distance bands of predictions against ground truth",
+    "eval",
+    "AP@0.3/0.5/0.7, recall/precision and distance bands of predictions against ground truth",
     [](CLI::App& app) {
       auto a = std::make_shared<EvalArgs>();
       auto* pred = app.add_option("--pred", a->pred, "Predictions: detections JSON (with scores)");
-      auto* model = app.add_option("--model", a->model, "Run this detector on --data instead of reading --pred");
+      auto* model = app.add_option("--model", a->model,
+                                   "Run this detector on --data instead of reading --pred");
       pred->excludes(model);
       auto* gt = app.add_option("--gt", a->gt, "Ground truth: detections JSON (e.g. from lde gt)");
-      auto* data = app.add_option("--data", a->data, "Take the ground truth from this dataset (dir or sim:PRESET[:SEED])");
+      auto* data = app.add_option(
+          "--data", a->data, "Take the ground truth from this dataset (dir or sim:PRESET[:SEED])");
       gt->excludes(data);
       auto* fmt = app.add_option("--format", a->format, "Force a dataset reader for --data");
-      auto* split = app.add_option("--split", a->split, "Split of --data: train (= adaptation), val, test, all")
+      auto* split = app.add_option("--split", a->split,
+                                   "Split of --data: train (= adaptation), val, test, all")
                         ->capture_default_str();
-      auto* k = app.add_option("--min-points", a->min_points,
-                               "With --data: an object counts with >= K LiDAR points (0: all in range)")
-                    ->capture_default_str()
-                    ->check(CLI::NonNegativeNumber);
-      auto* vis = app.add_option("--visible-to", a->visible_to,
-                                 "With --data: points counted in the learner's scan or in any agent's (OpenCOOD)")
-                      ->capture_default_str()
-                      ->check(CLI::IsMember({"learner", "any"}));
+      auto* k =
+          app.add_option("--min-points", a->min_points,
+                         "With --data: an object counts with >= K LiDAR points (0: all in range)")
+              ->capture_default_str()
+              ->check(CLI::NonNegativeNumber);
+      auto* vis =
+          app.add_option(
+                 "--visible-to", a->visible_to,
+                 "With --data: points counted in the learner's scan or in any agent's (OpenCOOD)")
+              ->capture_default_str()
+              ->check(CLI::IsMember({"learner", "any"}));
       for (auto* o : {fmt, split, k, vis}) o->excludes(gt);
       app.add_flag("--per-frame-sort", a->per_frame_sort,
-                   "Rank detections frame by frame as OpenCOOD's original eval_utils (default: global sort)");
-      app.add_option("--score-threshold", a->score_threshold,
-                     "Recall/precision count only detections with score >= this (default: all; AP uses all)");
+                   "Rank detections frame by frame as OpenCOOD's original eval_utils (default: "
+                   "global sort)");
+      app.add_option(
+          "--score-threshold", a->score_threshold,
+          "Recall/precision count only detections with score >= this (default: all; AP uses all)");
       app.add_option("--json", a->json_out, "Also write the figures as JSON");
       return [a] { return run(*a); };
     }};

@@ -25,14 +25,17 @@ lde::cli::Register reg{
     [](CLI::App& app) {
       auto a = std::make_shared<GtArgs>();
       app.add_option("--data", a->data, "Dataset: a directory or sim:PRESET[:SEED]")->required();
-      app.add_option("--format", a->format, "Force a dataset reader (native, ...); default: auto-detect");
-      app.add_option("--split", a->split, "Split: train (= adaptation), val, test, all")->capture_default_str();
+      app.add_option("--format", a->format,
+                     "Force a dataset reader (native, ...); default: auto-detect");
+      app.add_option("--split", a->split, "Split: train (= adaptation), val, test, all")
+          ->capture_default_str();
       app.add_option("--min-points", a->min_points,
                      "An object counts with at least K LiDAR points (0: every object in range)")
           ->capture_default_str()
           ->check(CLI::NonNegativeNumber);
       app.add_option("--visible-to", a->visible_to,
-                     "Whose scan the points are counted in: learner (its own), any (any agent's, as OpenCOOD)")
+                     "Whose scan the points are counted in: learner (its own), any (any agent's, "
+                     "as OpenCOOD)")
           ->capture_default_str()
           ->check(CLI::IsMember({"learner", "any"}));
       app.add_option("--out", a->out, "Output JSON file")->required();
@@ -46,11 +49,13 @@ lde::cli::Register reg{
         opt.range = dataset->info().bev_range;
         const auto indices = dataset->split(a->split);
         const auto set = lde::cli::ground_truth_set(
-            *dataset, indices, opt, {{"data", a->data}, {"split", a->split}, {"domain", dataset->info().domain}});
+            *dataset, indices, opt,
+            {{"data", a->data}, {"split", a->split}, {"domain", dataset->info().domain}});
         lde::io::write_detections(set, a->out);
         std::size_t n = 0;
         for (const auto& f : set.frames) n += f.boxes.size();
-        std::printf("wrote %zu ground-truth boxes in %zu frames to %s\n", n, set.frames.size(), a->out.c_str());
+        std::printf("wrote %zu ground-truth boxes in %zu frames to %s\n", n, set.frames.size(),
+                    a->out.c_str());
         return 0;
       };
     }};

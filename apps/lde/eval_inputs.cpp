@@ -15,8 +15,10 @@ nlohmann::json range_to_json(const core::BevRange& r) {
   return {{"x_min", r.x_min}, {"x_max", r.x_max}, {"y_min", r.y_min}, {"y_max", r.y_max}};
 }
 
-io::DetectionSet ground_truth_set(const core::Dataset& dataset, const std::vector<std::size_t>& indices,
-                                  const eval::GroundTruthOptions& options, const nlohmann::json& provenance) {
+io::DetectionSet ground_truth_set(const core::Dataset& dataset,
+                                  const std::vector<std::size_t>& indices,
+                                  const eval::GroundTruthOptions& options,
+                                  const nlohmann::json& provenance) {
   io::DetectionSet set;
   Progress progress("ground truth", indices.size());
   for (std::size_t i : indices) {
@@ -29,7 +31,9 @@ io::DetectionSet ground_truth_set(const core::Dataset& dataset, const std::vecto
       io::Detection d;
       d.box = g.box;
       d.cls = std::string(core::to_string(g.cls));
-      d.extra = {{"id", g.object_id}, {"type", g.type}, {"learner_points", g.learner_points},
+      d.extra = {{"id", g.object_id},
+                 {"type", g.type},
+                 {"learner_points", g.learner_points},
                  {"max_points", g.max_points}};
       fd.boxes.push_back(std::move(d));
     }
@@ -44,7 +48,8 @@ io::DetectionSet ground_truth_set(const core::Dataset& dataset, const std::vecto
   return set;
 }
 
-std::optional<core::BevRange> recorded_range(const io::DetectionSet& gt, const std::string& source) {
+std::optional<core::BevRange> recorded_range(const io::DetectionSet& gt,
+                                             const std::string& source) {
   if (!gt.extra.contains("bev_range")) return std::nullopt;
   const auto& j = gt.extra["bev_range"];
   core::BevRange r;
@@ -56,15 +61,18 @@ std::optional<core::BevRange> recorded_range(const io::DetectionSet& gt, const s
     }
     *dst[k] = j[keys[k]].get<double>();
   }
-  if (!(r.x_min < r.x_max) || !(r.y_min < r.y_max)) throw DataError(source, "bev_range", "empty range");
+  if (!(r.x_min < r.x_max) || !(r.y_min < r.y_max))
+    throw DataError(source, "bev_range", "empty range");
   return r;
 }
 
-std::vector<eval::EvalFrame> pair_frames(const io::DetectionSet& pred, const std::string& pred_source,
-                                         const io::DetectionSet& gt, const std::string& gt_source,
+std::vector<eval::EvalFrame> pair_frames(const io::DetectionSet& pred,
+                                         const std::string& pred_source, const io::DetectionSet& gt,
+                                         const std::string& gt_source,
                                          const PairingOptions& options, PairingStats& stats) {
   std::map<std::pair<std::string, int>, std::size_t> gt_pos;
-  for (std::size_t i = 0; i < gt.frames.size(); ++i) gt_pos[{gt.frames[i].sequence, gt.frames[i].index}] = i;
+  for (std::size_t i = 0; i < gt.frames.size(); ++i)
+    gt_pos[{gt.frames[i].sequence, gt.frames[i].index}] = i;
 
   std::vector<eval::EvalFrame> frames(gt.frames.size());
   std::vector<char> has_pred(gt.frames.size(), 0);
@@ -73,7 +81,8 @@ std::vector<eval::EvalFrame> pair_frames(const io::DetectionSet& pred, const std
     auto it = gt_pos.find({pf.sequence, pf.index});
     if (it == gt_pos.end()) {
       throw DataError(pred_source, fmt::format("frames[{}]", i),
-                      fmt::format("frame ({}, {}) is not in the ground truth {}", pf.sequence, pf.index, gt_source));
+                      fmt::format("frame ({}, {}) is not in the ground truth {}", pf.sequence,
+                                  pf.index, gt_source));
     }
     has_pred[it->second] = 1;
     eval::EvalFrame& ef = frames[it->second];
@@ -106,11 +115,13 @@ std::vector<eval::EvalFrame> pair_frames(const io::DetectionSet& pred, const std
     }
   }
   if (stats.frames_without_predictions > 0) {
-    log().info("{} of {} ground-truth frames have no entry in {}: evaluated as frames without detections",
-               stats.frames_without_predictions, gt.frames.size(), pred_source);
+    log().info(
+        "{} of {} ground-truth frames have no entry in {}: evaluated as frames without detections",
+        stats.frames_without_predictions, gt.frames.size(), pred_source);
   }
   if (stats.ignored_other_class > 0) {
-    log().warn("{} boxes of a class other than '{}' were ignored", stats.ignored_other_class, options.cls);
+    log().warn("{} boxes of a class other than '{}' were ignored", stats.ignored_other_class,
+               options.cls);
   }
   return frames;
 }

@@ -16,8 +16,10 @@ namespace lde::cli {
 /// The ground truth of every frame of `indices` (DESIGN §11 visibility rule). Boxes keep
 /// `id`, `type`, `learner_points`, `max_points` as extra keys; the set records the rule in
 /// "ground_truth" and the range in "bev_range".
-io::DetectionSet ground_truth_set(const core::Dataset& dataset, const std::vector<std::size_t>& indices,
-                                  const eval::GroundTruthOptions& options, const nlohmann::json& provenance);
+io::DetectionSet ground_truth_set(const core::Dataset& dataset,
+                                  const std::vector<std::size_t>& indices,
+                                  const eval::GroundTruthOptions& options,
+                                  const nlohmann::json& provenance);
 
 struct PairingStats {
   std::size_t frames_without_predictions = 0;  // GT frames with no entry in the predictions
@@ -26,15 +28,16 @@ struct PairingStats {
 };
 
 struct PairingOptions {
-  std::string cls = "vehicle";  // the evaluated class (DESIGN §3: v1 evaluates vehicles)
+  std::string cls = "vehicle";          // the evaluated class (DESIGN §3: v1 evaluates vehicles)
   std::optional<core::BevRange> range;  // drop predictions whose centre is outside (if set)
 };
 
 /// One eval frame per GT frame, in the GT's order. A GT frame without a prediction entry has no
 /// detections; a prediction frame absent from the GT is a DataError naming `pred_source` and the
 /// frame; a prediction without a score is a DataError naming its JSON path.
-std::vector<eval::EvalFrame> pair_frames(const io::DetectionSet& pred, const std::string& pred_source,
-                                         const io::DetectionSet& gt, const std::string& gt_source,
+std::vector<eval::EvalFrame> pair_frames(const io::DetectionSet& pred,
+                                         const std::string& pred_source, const io::DetectionSet& gt,
+                                         const std::string& gt_source,
                                          const PairingOptions& options, PairingStats& stats);
 
 /// The BEV range recorded in a GT set by `lde gt` ("bev_range"), if any; DataError if malformed.

@@ -20,11 +20,11 @@
 namespace lde::cli {
 
 struct PredictArgs {
-  std::string model;                 // the --model value (checkpoint or model directory)
+  std::string model;                       // the --model value (checkpoint or model directory)
   const core::Dataset* dataset = nullptr;  // opened from --data (never null when called)
-  std::string data_spec;             // the --data value, for messages and provenance
-  std::string split;                 // the --split value
-  std::vector<std::size_t> frames;   // dataset indices of that split, in order
+  std::string data_spec;                   // the --data value, for messages and provenance
+  std::string split;                       // the --split value
+  std::vector<std::size_t> frames;         // dataset indices of that split, in order
 };
 
 /// Detections for every frame of args.frames, boxes in the learner's sensor frame, with scores.

@@ -165,7 +165,8 @@ std::vector<std::size_t> rotated_nms(std::span<const Box3D> boxes, std::span<con
     const Box3D& b = boxes[i];
     return std::make_tuple(-scores[i], b.x, b.y, b.z, b.l, b.w, b.h, b.yaw);
   };
-  std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return key(a) < key(b); });
+  std::sort(order.begin(), order.end(),
+            [&](std::size_t a, std::size_t b) { return key(a) < key(b); });
 
   std::vector<Footprint> fp(boxes.size());
   for (std::size_t i = 0; i < boxes.size(); ++i) fp[i] = footprint(boxes[i]);

@@ -56,7 +56,8 @@ constexpr std::string_view kSimPrefix = "sim:";
 
 std::string accepted_list() {
   std::string s = "accepted: sim:PRESET[:SEED] (the built-in simulator)";
-  for (const auto& f : directory_formats()) s += "; a directory in format '" + f.name + "' — " + f.description;
+  for (const auto& f : directory_formats())
+    s += "; a directory in format '" + f.name + "' — " + f.description;
   return s;
 }
 
@@ -79,20 +80,24 @@ std::unique_ptr<core::Dataset> open_dataset(const std::string& spec, const OpenO
 
   const fs::path dir(spec);
   std::error_code ec;
-  if (!fs::exists(dir, ec)) throw UsageError("--data '" + spec + "': no such file or directory; " + accepted_list());
-  if (!fs::is_directory(dir, ec)) throw UsageError("--data '" + spec + "': not a directory; " + accepted_list());
+  if (!fs::exists(dir, ec))
+    throw UsageError("--data '" + spec + "': no such file or directory; " + accepted_list());
+  if (!fs::is_directory(dir, ec))
+    throw UsageError("--data '" + spec + "': not a directory; " + accepted_list());
 
   const auto& formats = directory_formats();
   if (!options.format.empty()) {
     for (const auto& f : formats) {
       if (f.name == options.format) return f.open(dir);
     }
-    throw UsageError("unknown dataset format '" + options.format + "' (known: " + format_names() + ")");
+    throw UsageError("unknown dataset format '" + options.format + "' (known: " + format_names() +
+                     ")");
   }
   for (const auto& f : formats) {
     if (f.detect(dir)) return f.open(dir);
   }
-  throw UsageError("--data '" + spec + "': not a dataset directory this build recognises; " + accepted_list());
+  throw UsageError("--data '" + spec + "': not a dataset directory this build recognises; " +
+                   accepted_list());
 }
 
 }  // namespace lde::data

@@ -1,8 +1,9 @@
 #include "lde/eval/ap.hpp"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <cmath>
-#include <fmt/format.h>
 #include <limits>
 #include <numeric>
 
@@ -40,8 +41,9 @@ void check_frame(const EvalFrame& f, std::size_t i, bool scores_required) {
     return;
   }
   if (f.scores.size() != f.detections.size()) {
-    throw DataError("evaluation", where + ".scores",
-                    fmt::format("{} scores for {} detections", f.scores.size(), f.detections.size()));
+    throw DataError(
+        "evaluation", where + ".scores",
+        fmt::format("{} scores for {} detections", f.scores.size(), f.detections.size()));
   }
   for (std::size_t k = 0; k < f.scores.size(); ++k) {
     if (!std::isfinite(f.scores[k])) {
@@ -80,7 +82,8 @@ std::vector<char> match_frame(const std::vector<double>& iou, std::size_t n_gt,
   return tp;
 }
 
-std::vector<EvalFrame> restrict_to_band(std::span<const EvalFrame> frames, const DistanceBand& band) {
+std::vector<EvalFrame> restrict_to_band(std::span<const EvalFrame> frames,
+                                        const DistanceBand& band) {
   std::vector<EvalFrame> out(frames.size());
   for (std::size_t i = 0; i < frames.size(); ++i) {
     const EvalFrame& f = frames[i];
@@ -130,7 +133,8 @@ Metrics compute(std::span<const EvalFrame> frames, const std::vector<double>& th
     if (with_ap) {
       auto& v = ranked[t];
       if (!per_frame_sort) {
-        std::stable_sort(v.begin(), v.end(), [](const Ranked& a, const Ranked& b) { return a.score > b.score; });
+        std::stable_sort(v.begin(), v.end(),
+                         [](const Ranked& a, const Ranked& b) { return a.score > b.score; });
       }
       std::vector<char> flags(v.size());
       for (std::size_t k = 0; k < v.size(); ++k) flags[k] = v[k].tp;
@@ -142,7 +146,8 @@ Metrics compute(std::span<const EvalFrame> frames, const std::vector<double>& th
 }
 
 void validate_thresholds(const std::vector<double>& thresholds) {
-  if (thresholds.empty()) throw ConfigError("", "iou_thresholds", "at least one threshold is needed");
+  if (thresholds.empty())
+    throw ConfigError("", "iou_thresholds", "at least one threshold is needed");
   for (std::size_t i = 0; i < thresholds.size(); ++i) {
     if (!(thresholds[i] > 0 && thresholds[i] <= 1)) {
       throw ConfigError("", fmt::format("iou_thresholds[{}]", i),
@@ -187,7 +192,8 @@ void validate(const EvalOptions& options) {
 }
 
 double voc_ap(std::span<const double> recall, std::span<const double> precision) {
-  if (recall.size() != precision.size()) throw Error("voc_ap: recall and precision differ in length");
+  if (recall.size() != precision.size())
+    throw Error("voc_ap: recall and precision differ in length");
   std::vector<double> mrec;
   std::vector<double> mpre;
   mrec.reserve(recall.size() + 2);
@@ -220,13 +226,15 @@ std::optional<double> average_precision(std::span<const char> tp, std::size_t n_
 
 EvalResult evaluate(std::span<const EvalFrame> frames, const EvalOptions& options) {
   validate(options);
-  for (std::size_t i = 0; i < frames.size(); ++i) check_frame(frames[i], i, /*scores_required=*/true);
+  for (std::size_t i = 0; i < frames.size(); ++i)
+    check_frame(frames[i], i, /*scores_required=*/true);
   EvalResult r;
   r.n_frames = frames.size();
   r.per_frame_sort = options.per_frame_sort;
   r.score_threshold = options.score_threshold;
-  r.overall = compute(frames, options.iou_thresholds, options.per_frame_sort, options.score_threshold,
-                      /*with_ap=*/true);
+  r.overall =
+      compute(frames, options.iou_thresholds, options.per_frame_sort, options.score_threshold,
+              /*with_ap=*/true);
   for (const auto& band : options.bands) {
     const std::vector<EvalFrame> sub = restrict_to_band(frames, band);
     r.bands.push_back({band, compute(sub, options.iou_thresholds, options.per_frame_sort,
@@ -239,8 +247,10 @@ Metrics label_quality(std::span<const EvalFrame> frames, const std::vector<doubl
                       std::optional<double> score_threshold) {
   validate_thresholds(iou_thresholds);
   validate_score_threshold(score_threshold);
-  for (std::size_t i = 0; i < frames.size(); ++i) check_frame(frames[i], i, /*scores_required=*/false);
-  return compute(frames, iou_thresholds, /*per_frame_sort=*/false, score_threshold, /*with_ap=*/false);
+  for (std::size_t i = 0; i < frames.size(); ++i)
+    check_frame(frames[i], i, /*scores_required=*/false);
+  return compute(frames, iou_thresholds, /*per_frame_sort=*/false, score_threshold,
+                 /*with_ap=*/false);
 }
 
 }  // namespace lde::eval

@@ -20,9 +20,9 @@ GroundTruthOptions::VisibleTo visible_to_from_string(std::string_view name) {
 
 void validate(const GroundTruthOptions& options) {
   if (options.min_points < 0) {
-    throw ConfigError("", "min_points",
-                      "must be >= 0 (0 = all objects in range), got " +
-                          std::to_string(options.min_points));
+    throw ConfigError(
+        "", "min_points",
+        "must be >= 0 (0 = all objects in range), got " + std::to_string(options.min_points));
   }
   const auto& r = options.range;
   if (!(r.x_min < r.x_max) || !(r.y_min < r.y_max)) {
@@ -44,9 +44,9 @@ std::vector<GroundTruthObject> learner_ground_truth_objects(const core::Frame& f
     const core::Object& o = frame.objects[i];
     const auto& counts = o.points_per_agent;
     if (!counts.empty() && counts.size() != n_agents) {
-      throw DataError(where, "objects[" + std::to_string(i) + "].points_per_agent",
-                      std::to_string(counts.size()) + " counts for " + std::to_string(n_agents) +
-                          " agents");
+      throw DataError(
+          where, "objects[" + std::to_string(i) + "].points_per_agent",
+          std::to_string(counts.size()) + " counts for " + std::to_string(n_agents) + " agents");
     }
     if (options.vehicles_only && o.cls != core::ObjectClass::vehicle) continue;
     const std::uint32_t learner_pts = frame.learner_points(o);

@@ -1,7 +1,8 @@
 #include "lde/eval/report.hpp"
 
-#include <cmath>
 #include <fmt/format.h>
+
+#include <cmath>
 
 namespace lde::eval {
 
@@ -9,9 +10,13 @@ using nlohmann::ordered_json;
 
 namespace {
 
-ordered_json opt_value(const std::optional<double>& v) { return v ? ordered_json(*v) : ordered_json(nullptr); }
+ordered_json opt_value(const std::optional<double>& v) {
+  return v ? ordered_json(*v) : ordered_json(nullptr);
+}
 
-std::string percent(const std::optional<double>& v) { return v ? fmt::format("{:.2f}", 100.0 * *v) : "n/a"; }
+std::string percent(const std::optional<double>& v) {
+  return v ? fmt::format("{:.2f}", 100.0 * *v) : "n/a";
+}
 
 }  // namespace
 
@@ -68,7 +73,8 @@ ordered_json to_json(const EvalResult& r, const ordered_json& protocol) {
 std::string format_table(const EvalResult& r) {
   std::string out;
   std::string header = fmt::format("{:<10}", "");
-  for (const auto& t : r.overall.thresholds) header += fmt::format(" {:>7}", "AP@" + fmt::format("{:g}", t.iou_threshold));
+  for (const auto& t : r.overall.thresholds)
+    header += fmt::format(" {:>7}", "AP@" + fmt::format("{:g}", t.iou_threshold));
   for (const auto& t : r.overall.thresholds) {
     const std::string s = fmt::format("{:g}", t.iou_threshold);
     header += fmt::format(" {:>7} {:>7}", "R@" + s, "P@" + s);
@@ -78,7 +84,8 @@ std::string format_table(const EvalResult& r) {
   auto row = [&](const std::string& name, const Metrics& m) {
     std::string line = fmt::format("{:<10}", name);
     for (const auto& t : m.thresholds) line += fmt::format(" {:>7}", percent(t.ap));
-    for (const auto& t : m.thresholds) line += fmt::format(" {:>7} {:>7}", percent(t.recall), percent(t.precision));
+    for (const auto& t : m.thresholds)
+      line += fmt::format(" {:>7} {:>7}", percent(t.recall), percent(t.precision));
     line += fmt::format(" {:>6} {:>6}", m.n_gt, m.n_detections);
     out += line + "\n";
   };
@@ -86,7 +93,8 @@ std::string format_table(const EvalResult& r) {
   for (const auto& b : r.bands) row(b.band.name, b.metrics);
   out += fmt::format("AP, recall (R), precision (P) in %; {} sort over {} frames{}.\n",
                      r.per_frame_sort ? "per-frame (OpenCOOD original)" : "global", r.n_frames,
-                     r.score_threshold ? fmt::format("; R/P count detections with score >= {:g}", *r.score_threshold)
+                     r.score_threshold ? fmt::format("; R/P count detections with score >= {:g}",
+                                                     *r.score_threshold)
                                        : "; R/P count every detection");
   return out;
 }

@@ -54,7 +54,8 @@ void write_file_atomic(const fs::path& path, std::span<const std::byte> bytes, b
 
   TempFile tmp{temporary_beside(path)};
   tmp.fd = ::open(tmp.path.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0644);
-  if (tmp.fd < 0) throw IoError(path.string(), "cannot create temporary file: " + errno_text(errno));
+  if (tmp.fd < 0)
+    throw IoError(path.string(), "cannot create temporary file: " + errno_text(errno));
   const auto* p = reinterpret_cast<const char*>(bytes.data());
   std::size_t left = bytes.size();
   while (left > 0) {
@@ -66,7 +67,8 @@ void write_file_atomic(const fs::path& path, std::span<const std::byte> bytes, b
     p += n;
     left -= static_cast<std::size_t>(n);
   }
-  if (fsync && ::fsync(tmp.fd) != 0) throw IoError(path.string(), "fsync failed: " + errno_text(errno));
+  if (fsync && ::fsync(tmp.fd) != 0)
+    throw IoError(path.string(), "fsync failed: " + errno_text(errno));
   const int fd = tmp.fd;
   tmp.fd = -1;
   if (::close(fd) != 0) throw IoError(path.string(), "close failed: " + errno_text(errno));

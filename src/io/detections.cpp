@@ -108,14 +108,14 @@ DetectionSet detections_from_json(const json& j, const std::string& source) {
   }
   const auto version = top.at("version").integer();
   if (version != kDetectionsFormatVersion) {
-    top.at("version").fail("unsupported version " + std::to_string(version) + " (this build reads " +
-                           std::to_string(kDetectionsFormatVersion) + ")");
+    top.at("version").fail("unsupported version " + std::to_string(version) +
+                           " (this build reads " + std::to_string(kDetectionsFormatVersion) + ")");
   }
   DetectionSet set;
   set.coordinates = top.at("coordinates").str();
   if (set.coordinates != "learner") {
-    top.at("coordinates").fail("only \"learner\" coordinates are supported, got \"" +
-                               set.coordinates + "\"");
+    top.at("coordinates")
+        .fail("only \"learner\" coordinates are supported, got \"" + set.coordinates + "\"");
   }
   const JsonField frames = top.at("frames");
   const std::size_t n = frames.array_size();
@@ -129,8 +129,8 @@ DetectionSet detections_from_json(const json& j, const std::string& source) {
     fd.index = static_cast<int>(f.at("index").integer(0, std::numeric_limits<int>::max()));
     auto [it, inserted] = seen.emplace(std::make_pair(fd.sequence, fd.index), i);
     if (!inserted) {
-      f.fail("frame (" + fd.sequence + ", " + std::to_string(fd.index) + ") already listed at frames[" +
-             std::to_string(it->second) + "]");
+      f.fail("frame (" + fd.sequence + ", " + std::to_string(fd.index) +
+             ") already listed at frames[" + std::to_string(it->second) + "]");
     }
     const JsonField boxes = f.at("boxes");
     const std::size_t m = boxes.array_size();
@@ -189,7 +189,8 @@ void write_detections(const DetectionSet& set, const std::filesystem::path& path
           continue;
         }
         out += "[";
-        for (std::size_t b = 0; b < fv.size(); ++b) out += (b ? ",\n    " : "\n    ") + fv[b].dump();
+        for (std::size_t b = 0; b < fv.size(); ++b)
+          out += (b ? ",\n    " : "\n    ") + fv[b].dump();
         out += "]";
       }
       out += "}";

@@ -4,8 +4,8 @@
 
 #include <algorithm>
 #include <cmath>
-#include <initializer_list>
 #include <cstdint>
+#include <initializer_list>
 #include <limits>
 #include <nlohmann/json.hpp>
 #include <optional>
@@ -24,7 +24,9 @@ class JsonField {
   const std::string& path() const { return path_; }
   const std::string& file() const { return *file_; }
 
-  [[noreturn]] void fail(const std::string& reason) const { throw DataError(*file_, path_, reason); }
+  [[noreturn]] void fail(const std::string& reason) const {
+    throw DataError(*file_, path_, reason);
+  }
 
   /// A required member of an object.
   JsonField at(const std::string& key) const {
@@ -71,7 +73,8 @@ class JsonField {
     std::int64_t v = 0;
     if (j_->is_number_integer()) {
       if (j_->is_number_unsigned() &&
-          j_->get<std::uint64_t>() > static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max())) {
+          j_->get<std::uint64_t>() >
+              static_cast<std::uint64_t>(std::numeric_limits<std::int64_t>::max())) {
         fail("integer out of range");
       }
       v = j_->get<std::int64_t>();
@@ -94,7 +97,9 @@ class JsonField {
   }
 
  private:
-  std::string child(const std::string& key) const { return path_.empty() ? key : path_ + "." + key; }
+  std::string child(const std::string& key) const {
+    return path_.empty() ? key : path_ + "." + key;
+  }
   std::string type_name() const { return j_->type_name(); }
   static std::string format_number(double v) {
     nlohmann::json j = v;
@@ -116,8 +121,9 @@ inline std::string dump_rows(const nlohmann::ordered_json& top,
     out += first ? "\n " : ",\n ";
     first = false;
     out += nlohmann::json(k).dump() + ": ";
-    const bool rows = v.is_array() && !v.empty() &&
-                      std::any_of(row_arrays.begin(), row_arrays.end(), [&](const char* r) { return k == r; });
+    const bool rows =
+        v.is_array() && !v.empty() &&
+        std::any_of(row_arrays.begin(), row_arrays.end(), [&](const char* r) { return k == r; });
     if (!rows) {
       out += v.dump();
       continue;

@@ -1,14 +1,14 @@
 #include "lde/io/native.hpp"
 
+#include <fmt/format.h>
+#include <unistd.h>
 #include <yaml-cpp/yaml.h>
 
 #include <bit>
 #include <cmath>
 #include <cstring>
-#include <fmt/format.h>
 #include <map>
 #include <set>
-#include <unistd.h>
 
 #include "json_fields.hpp"
 #include "lde/core/error.hpp"
@@ -102,14 +102,15 @@ core::PointCloud decode_points(const std::string& bytes, std::size_t expected_po
 // ---------------------------------------------------------------------------------------------
 // frame.json writing
 
-void check_finite(const std::string& where, const std::string& field, std::initializer_list<double> vs) {
+void check_finite(const std::string& where, const std::string& field,
+                  std::initializer_list<double> vs) {
   for (double v : vs) {
     if (!std::isfinite(v)) throw DataError(where, field, "refusing to write a non-finite value");
   }
 }
 
 ordered_json box_to_json(const core::Box3D& b) {
-  return ordered_json{{"x", b.x}, {"y", b.y}, {"z", b.z}, {"l", b.l},
+  return ordered_json{{"x", b.x}, {"y", b.y}, {"z", b.z},    {"l", b.l},
                       {"w", b.w}, {"h", b.h}, {"yaw", b.yaw}};
 }
 
@@ -158,7 +159,8 @@ Eigen::Isometry3d pose_from(const JsonField& f) {
     for (std::size_t c = 0; c < 4; ++c) m(r, c) = row[c].number();
   }
   const Eigen::Matrix3d R = m.topLeftCorner<3, 3>();
-  if ((R.transpose() * R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() > kRotationTolerance ||
+  if ((R.transpose() * R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() >
+          kRotationTolerance ||
       R.determinant() <= 0) {
     f.fail("the 3×3 block is not a rotation matrix");
   }
@@ -246,9 +248,10 @@ void emit_bev_range(YAML::Emitter& out, const core::BevRange& r) {
 void write_native_frame(const core::Frame& frame, const fs::path& frame_dir) {
   const std::string where = frame_dir.string();
   if (!safe_sequence_name(frame.sequence)) {
-    throw DataError(where, "sequence",
-                    "sequence name '" + frame.sequence +
-                        "' is not a portable directory name ([A-Za-z0-9_.+-], not starting with '.')");
+    throw DataError(
+        where, "sequence",
+        "sequence name '" + frame.sequence +
+            "' is not a portable directory name ([A-Za-z0-9_.+-], not starting with '.')");
   }
   if (frame.index < 0) throw DataError(where, "index", "frame index must be >= 0");
   if (frame.agents.empty()) throw DataError(where, "agents", "a frame needs at least the learner");
@@ -268,7 +271,8 @@ void write_native_frame(const core::Frame& frame, const fs::path& frame_dir) {
     const std::string field = fmt::format("agents[{}]", a);
     if (!ids.insert(ag.id).second) throw DataError(where, field + ".id", "duplicate agent id");
     if (ag.id < 0) throw DataError(where, field + ".id", "agent id must be >= 0");
-    if (ag.cloud.xyzi.size() % 4 != 0) throw DataError(where, field + ".cloud", "size not a multiple of 4");
+    if (ag.cloud.xyzi.size() % 4 != 0)
+      throw DataError(where, field + ".cloud", "size not a multiple of 4");
     for (std::size_t i = 0; i < ag.cloud.xyzi.size(); ++i) {
       if (!std::isfinite(ag.cloud.xyzi[i])) {
         throw DataError(where, fmt::format("{}.cloud[{}]", field, i / 4), "non-finite point");
@@ -299,8 +303,9 @@ void write_native_frame(const core::Frame& frame, const fs::path& frame_dir) {
     const auto& b = o.box_world;
     check_finite(where, field + ".box_world", {b.x, b.y, b.z, b.l, b.w, b.h, b.yaw});
     if (!o.points_per_agent.empty() && o.points_per_agent.size() != frame.agents.size()) {
-      throw DataError(where, field + ".points_per_agent",
-                      fmt::format("{} counts for {} agents", o.points_per_agent.size(), frame.agents.size()));
+      throw DataError(
+          where, field + ".points_per_agent",
+          fmt::format("{} counts for {} agents", o.points_per_agent.size(), frame.agents.size()));
     }
     ordered_json jo;
     jo["id"] = o.id;
@@ -317,7 +322,8 @@ void write_native_frame(const core::Frame& frame, const fs::path& frame_dir) {
   if (ec) throw IoError(where, "cannot create directory: " + ec.message());
   // Point files first, frame.json last: a frame directory with a frame.json is complete.
   for (const auto& [path, bytes] : point_files) write_file_atomic(path, bytes, /*fsync=*/false);
-  write_file_atomic(frame_dir / kFrameFile, detail::dump_rows(j, {"agents", "objects"}), /*fsync=*/false);
+  write_file_atomic(frame_dir / kFrameFile, detail::dump_rows(j, {"agents", "objects"}),
+                    /*fsync=*/false);
 }
 
 void write_native_dataset(const core::Dataset& dataset, const fs::path& dir,
@@ -339,7 +345,8 @@ void write_native_dataset(const core::Dataset& dataset, const fs::path& dir,
     const core::DatasetInfo info = dataset.info();
     const auto& r = info.bev_range;
     check_finite(info.name, "bev_range", {r.x_min, r.x_max, r.y_min, r.y_max});
-    if (!(r.x_min < r.x_max && r.y_min < r.y_max)) throw DataError(info.name, "bev_range", "empty range");
+    if (!(r.x_min < r.x_max && r.y_min < r.y_max))
+      throw DataError(info.name, "bev_range", "empty range");
     const std::size_t n = dataset.size();
     std::vector<std::pair<std::string, int>> keys;
     keys.reserve(n);
@@ -359,7 +366,8 @@ void write_native_dataset(const core::Dataset& dataset, const fs::path& dir,
     }
 
     std::map<std::string, std::string> attributes;
-    if (const auto* native = dynamic_cast<const NativeDataset*>(&dataset)) attributes = native->attributes();
+    if (const auto* native = dynamic_cast<const NativeDataset*>(&dataset))
+      attributes = native->attributes();
     for (const auto& [k, v] : options.attributes) attributes[k] = v;
 
     YAML::Emitter out;
@@ -370,7 +378,8 @@ void write_native_dataset(const core::Dataset& dataset, const fs::path& dir,
     out << YAML::Key << "domain" << YAML::Value << YAML::DoubleQuoted << info.domain;
     emit_bev_range(out, info.bev_range);
     out << YAML::Key << "attributes" << YAML::Value << YAML::BeginMap;
-    for (const auto& [k, v] : attributes) out << YAML::Key << k << YAML::Value << YAML::DoubleQuoted << v;
+    for (const auto& [k, v] : attributes)
+      out << YAML::Key << k << YAML::Value << YAML::DoubleQuoted << v;
     out << YAML::EndMap;
     out << YAML::Key << "splits" << YAML::Value << YAML::BeginMap;
     for (const auto& name : dataset.split_names()) {
@@ -403,7 +412,8 @@ void write_native_dataset(const core::Dataset& dataset, const fs::path& dir,
           << YAML::DoubleQuoted << s << YAML::Key << "index" << YAML::Value << i << YAML::EndMap;
     }
     out << YAML::EndSeq << YAML::EndMap;
-    if (!out.good()) throw IoError((partial / kDatasetFile).string(), "YAML emitter: " + out.GetLastError());
+    if (!out.good())
+      throw IoError((partial / kDatasetFile).string(), "YAML emitter: " + out.GetLastError());
     write_file_atomic(partial / kDatasetFile, std::string(out.c_str()) + "\n");
 
     // Publish: the directory appears complete or not at all.
@@ -413,13 +423,15 @@ void write_native_dataset(const core::Dataset& dataset, const fs::path& dir,
       old += fmt::format(".old.{}", ::getpid());
       fs::remove_all(old, ec);
       fs::rename(target, old, ec);
-      if (ec) throw IoError(target.string(), "cannot move the existing dataset aside: " + ec.message());
+      if (ec)
+        throw IoError(target.string(), "cannot move the existing dataset aside: " + ec.message());
     }
     fs::rename(partial, target, ec);
     if (ec) {
       std::error_code ec2;
       if (!old.empty()) fs::rename(old, target, ec2);
-      throw IoError(target.string(), "cannot rename the finished dataset into place: " + ec.message());
+      throw IoError(target.string(),
+                    "cannot rename the finished dataset into place: " + ec.message());
     }
     if (!old.empty()) fs::remove_all(old, ec);
     log().info("wrote {} frames to {}", n, target.string());
@@ -446,7 +458,8 @@ core::Frame read_native_frame(const fs::path& frame_dir) {
   const auto version = top.at("format_version").integer();
   if (version != kNativeFormatVersion) {
     top.at("format_version")
-        .fail(fmt::format("unsupported version {} (this build reads {})", version, kNativeFormatVersion));
+        .fail(fmt::format("unsupported version {} (this build reads {})", version,
+                          kNativeFormatVersion));
   }
   core::Frame f;
   f.sequence = top.at("sequence").str();
@@ -473,7 +486,8 @@ core::Frame read_native_frame(const fs::path& frame_dir) {
     ag.T_world_from_sensor = pose_from(ja.at("T_world_from_sensor"));
     ag.lidar = lidar_from(ja.at("lidar"));
     if (auto b = ja.find("box_world")) ag.box_world = box_from(*b);
-    const auto n_points = static_cast<std::size_t>(ja.at("points").integer(0, std::int64_t{1} << 34));
+    const auto n_points =
+        static_cast<std::size_t>(ja.at("points").integer(0, std::int64_t{1} << 34));
     const fs::path bin = frame_dir / agent_file(ag.id);
     ag.cloud = decode_points(read_file(bin), n_points, bin, file + ": " + ja.path() + ".points");
     f.agents.push_back(std::move(ag));
@@ -486,7 +500,8 @@ core::Frame read_native_frame(const fs::path& frame_dir) {
     const JsonField jo = objects[i];
     jo.require_object();
     core::Object o;
-    o.id = static_cast<int>(jo.at("id").integer(std::numeric_limits<int>::min(), std::numeric_limits<int>::max()));
+    o.id = static_cast<int>(
+        jo.at("id").integer(std::numeric_limits<int>::min(), std::numeric_limits<int>::max()));
     try {
       o.cls = core::object_class_from_string(jo.at("class").str());
     } catch (const DataError&) {
@@ -499,7 +514,8 @@ core::Frame read_native_frame(const fs::path& frame_dir) {
     const JsonField counts = jo.at("points_per_agent");
     const std::size_t nc = counts.array_size();
     if (nc != 0 && nc != n_agents) {
-      counts.fail(fmt::format("{} counts for {} agents (expected one per agent, or none)", nc, n_agents));
+      counts.fail(
+          fmt::format("{} counts for {} agents (expected one per agent, or none)", nc, n_agents));
     }
     o.points_per_agent.resize(nc);
     for (std::size_t k = 0; k < nc; ++k)
@@ -531,24 +547,34 @@ void NativeDataset::load_index() {
     throw DataError(file, "", std::string("malformed YAML: ") + e.what());
   }
   if (!root.IsMap()) throw DataError(file, "", "expected a YAML mapping at the top");
-  const auto format = yaml_as<std::string>(yaml_path, yaml_at(yaml_path, root, "", "format"), "format", "a string");
+  const auto format =
+      yaml_as<std::string>(yaml_path, yaml_at(yaml_path, root, "", "format"), "format", "a string");
   if (format != kDatasetFormat) {
-    throw DataError(file, "format", fmt::format("expected \"{}\", got \"{}\"", kDatasetFormat, format));
+    throw DataError(file, "format",
+                    fmt::format("expected \"{}\", got \"{}\"", kDatasetFormat, format));
   }
   const int version = yaml_as<int>(yaml_path, yaml_at(yaml_path, root, "", "format_version"),
                                    "format_version", "an integer");
   if (version != kNativeFormatVersion) {
-    throw DataError(file, "format_version",
-                    fmt::format("unsupported version {} (this build reads {})", version, kNativeFormatVersion));
+    throw DataError(
+        file, "format_version",
+        fmt::format("unsupported version {} (this build reads {})", version, kNativeFormatVersion));
   }
-  info_.name = yaml_as<std::string>(yaml_path, yaml_at(yaml_path, root, "", "name"), "name", "a string");
-  info_.domain = yaml_as<std::string>(yaml_path, yaml_at(yaml_path, root, "", "domain"), "domain", "a string");
+  info_.name =
+      yaml_as<std::string>(yaml_path, yaml_at(yaml_path, root, "", "name"), "name", "a string");
+  info_.domain =
+      yaml_as<std::string>(yaml_path, yaml_at(yaml_path, root, "", "domain"), "domain", "a string");
   const YAML::Node range = yaml_at(yaml_path, root, "", "bev_range");
-  info_.bev_range.x_min = yaml_number(yaml_path, yaml_at(yaml_path, range, "bev_range", "x_min"), "bev_range.x_min");
-  info_.bev_range.x_max = yaml_number(yaml_path, yaml_at(yaml_path, range, "bev_range", "x_max"), "bev_range.x_max");
-  info_.bev_range.y_min = yaml_number(yaml_path, yaml_at(yaml_path, range, "bev_range", "y_min"), "bev_range.y_min");
-  info_.bev_range.y_max = yaml_number(yaml_path, yaml_at(yaml_path, range, "bev_range", "y_max"), "bev_range.y_max");
-  if (!(info_.bev_range.x_min < info_.bev_range.x_max) || !(info_.bev_range.y_min < info_.bev_range.y_max)) {
+  info_.bev_range.x_min =
+      yaml_number(yaml_path, yaml_at(yaml_path, range, "bev_range", "x_min"), "bev_range.x_min");
+  info_.bev_range.x_max =
+      yaml_number(yaml_path, yaml_at(yaml_path, range, "bev_range", "x_max"), "bev_range.x_max");
+  info_.bev_range.y_min =
+      yaml_number(yaml_path, yaml_at(yaml_path, range, "bev_range", "y_min"), "bev_range.y_min");
+  info_.bev_range.y_max =
+      yaml_number(yaml_path, yaml_at(yaml_path, range, "bev_range", "y_max"), "bev_range.y_max");
+  if (!(info_.bev_range.x_min < info_.bev_range.x_max) ||
+      !(info_.bev_range.y_min < info_.bev_range.y_max)) {
     throw DataError(file, "bev_range", "empty range (need x_min < x_max, y_min < y_max)");
   }
 
@@ -556,7 +582,8 @@ void NativeDataset::load_index() {
     if (!attrs.IsMap()) yaml_fail(yaml_path, "attributes", attrs, "expected a mapping");
     for (const auto& kv : attrs) {
       const auto key = kv.first.as<std::string>();
-      attributes_[key] = yaml_as<std::string>(yaml_path, kv.second, "attributes." + key, "a scalar");
+      attributes_[key] =
+          yaml_as<std::string>(yaml_path, kv.second, "attributes." + key, "a scalar");
     }
   }
 
@@ -566,9 +593,12 @@ void NativeDataset::load_index() {
   for (std::size_t i = 0; i < frames.size(); ++i) {
     const std::string field = fmt::format("frames[{}]", i);
     const YAML::Node fr = frames[i];
-    auto seq = yaml_as<std::string>(yaml_path, yaml_at(yaml_path, fr, field, "sequence"), field + ".sequence", "a string");
-    if (!safe_sequence_name(seq)) yaml_fail(yaml_path, field + ".sequence", fr, "not a valid sequence name");
-    const int index = yaml_as<int>(yaml_path, yaml_at(yaml_path, fr, field, "index"), field + ".index", "an integer");
+    auto seq = yaml_as<std::string>(yaml_path, yaml_at(yaml_path, fr, field, "sequence"),
+                                    field + ".sequence", "a string");
+    if (!safe_sequence_name(seq))
+      yaml_fail(yaml_path, field + ".sequence", fr, "not a valid sequence name");
+    const int index = yaml_as<int>(yaml_path, yaml_at(yaml_path, fr, field, "index"),
+                                   field + ".index", "an integer");
     if (index < 0) yaml_fail(yaml_path, field + ".index", fr, "must be >= 0");
     if (!seen.emplace(seq, index).second) yaml_fail(yaml_path, field, fr, "duplicate frame");
     frames_.emplace_back(std::move(seq), index);
@@ -583,15 +613,20 @@ void NativeDataset::load_index() {
       yaml_fail(yaml_path, field, kv.first, "reserved or empty split name");
     }
     const YAML::Node s = kv.second;
-    if (!s.IsMap()) yaml_fail(yaml_path, field, s, "expected {sequences: [...]} or {frames: [...]}");
+    if (!s.IsMap())
+      yaml_fail(yaml_path, field, s, "expected {sequences: [...]} or {frames: [...]}");
     std::vector<std::size_t> idx;
     if (const YAML::Node seqs = s["sequences"]; seqs.IsDefined()) {
       if (!seqs.IsSequence()) yaml_fail(yaml_path, field + ".sequences", seqs, "expected a list");
       std::set<std::string> wanted;
       for (std::size_t k = 0; k < seqs.size(); ++k) {
-        const auto seq = yaml_as<std::string>(yaml_path, seqs[k], fmt::format("{}.sequences[{}]", field, k), "a string");
-        const bool known = std::any_of(frames_.begin(), frames_.end(), [&](const auto& f) { return f.first == seq; });
-        if (!known) yaml_fail(yaml_path, fmt::format("{}.sequences[{}]", field, k), seqs[k], "sequence '" + seq + "' has no frames");
+        const auto seq = yaml_as<std::string>(
+            yaml_path, seqs[k], fmt::format("{}.sequences[{}]", field, k), "a string");
+        const bool known = std::any_of(frames_.begin(), frames_.end(),
+                                       [&](const auto& f) { return f.first == seq; });
+        if (!known)
+          yaml_fail(yaml_path, fmt::format("{}.sequences[{}]", field, k), seqs[k],
+                    "sequence '" + seq + "' has no frames");
         wanted.insert(seq);
       }
       for (std::size_t i = 0; i < frames_.size(); ++i)
@@ -599,9 +634,11 @@ void NativeDataset::load_index() {
     } else if (const YAML::Node pos = s["frames"]; pos.IsDefined()) {
       if (!pos.IsSequence()) yaml_fail(yaml_path, field + ".frames", pos, "expected a list");
       for (std::size_t k = 0; k < pos.size(); ++k) {
-        const auto p = yaml_as<long long>(yaml_path, pos[k], fmt::format("{}.frames[{}]", field, k), "an integer");
+        const auto p = yaml_as<long long>(yaml_path, pos[k], fmt::format("{}.frames[{}]", field, k),
+                                          "an integer");
         if (p < 0 || static_cast<std::size_t>(p) >= frames_.size()) {
-          yaml_fail(yaml_path, fmt::format("{}.frames[{}]", field, k), pos[k], "frame position out of range");
+          yaml_fail(yaml_path, fmt::format("{}.frames[{}]", field, k), pos[k],
+                    "frame position out of range");
         }
         idx.push_back(static_cast<std::size_t>(p));
       }
@@ -622,14 +659,16 @@ std::vector<std::size_t> NativeDataset::split_indices(const std::string& name) c
   if (it == splits_.end()) {
     std::string known;
     for (const auto& s : split_order_) known += (known.empty() ? "" : ", ") + s;
-    throw UsageError(fmt::format("{}: no split '{}' (has: {}; also 'all')", dir_.string(), name, known));
+    throw UsageError(
+        fmt::format("{}: no split '{}' (has: {}; also 'all')", dir_.string(), name, known));
   }
   return it->second;
 }
 
 core::Frame NativeDataset::frame(std::size_t i) const {
   if (i >= frames_.size()) {
-    throw Error(fmt::format("{}: frame {} out of range (size {})", dir_.string(), i, frames_.size()));
+    throw Error(
+        fmt::format("{}: frame {} out of range (size {})", dir_.string(), i, frames_.size()));
   }
   const auto& [seq, index] = frames_[i];
   const fs::path frame_dir = dir_ / frame_subdir(seq, index);

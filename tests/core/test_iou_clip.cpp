@@ -11,7 +11,8 @@
 namespace lde::core {
 namespace {
 
-std::vector<Eigen::Vector2d> regular_polygon(int n, double r, double phase, double cx = 0, double cy = 0) {
+std::vector<Eigen::Vector2d> regular_polygon(int n, double r, double phase, double cx = 0,
+                                             double cy = 0) {
   std::vector<Eigen::Vector2d> p;
   for (int i = 0; i < n; ++i) {
     const double a = phase + 2 * std::numbers::pi * i / n;
@@ -20,7 +21,9 @@ std::vector<Eigen::Vector2d> regular_polygon(int n, double r, double phase, doub
   return p;
 }
 
-double regular_area(int n, double r) { return 0.5 * n * r * r * std::sin(2 * std::numbers::pi / n); }
+double regular_area(int n, double r) {
+  return 0.5 * n * r * r * std::sin(2 * std::numbers::pi / n);
+}
 
 TEST(ConvexClip, SelfIntersectionIsTheAreaOnBothPaths) {
   for (int n : {3, 5, 8, 12, 40}) {  // 8 + 8 = 16 stays on the stack; 12 + 12 and 40 + 40 do not
@@ -43,7 +46,8 @@ TEST(ConvexClip, HalfOverlapOfSquares) {
   EXPECT_NEAR(convex_intersection_area(a, b), 2.0, 1e-12);
   EXPECT_NEAR(bev_iou({0, 0, 0, 2, 2, 1, 0}, {1, 0, 0, 2, 2, 1, 0}), 2.0 / 6.0, 1e-12);
   // The matrix uses the same fast path as the scalar IoU.
-  const std::vector<Box3D> boxes{{0, 0, 0, 2, 2, 1, 0}, {1, 0, 0, 2, 2, 1, 0.4}, {0, 0, 0, 0, 2, 1, 0}};
+  const std::vector<Box3D> boxes{
+      {0, 0, 0, 2, 2, 1, 0}, {1, 0, 0, 2, 2, 1, 0.4}, {0, 0, 0, 0, 2, 1, 0}};
   const auto m = bev_iou_matrix(boxes, boxes);
   for (std::size_t i = 0; i < 3; ++i)
     for (std::size_t j = 0; j < 3; ++j) EXPECT_DOUBLE_EQ(m[i * 3 + j], bev_iou(boxes[i], boxes[j]));

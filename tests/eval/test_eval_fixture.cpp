@@ -32,8 +32,8 @@ json load(const std::string& name) {
 }
 
 core::Box3D box_of(const json& b) {
-  return {b.at("x").get<double>(), b.at("y").get<double>(), b.at("z").get<double>(),
-          b.at("l").get<double>(), b.at("w").get<double>(), b.at("h").get<double>(),
+  return {b.at("x").get<double>(),  b.at("y").get<double>(), b.at("z").get<double>(),
+          b.at("l").get<double>(),  b.at("w").get<double>(), b.at("h").get<double>(),
           b.at("yaw").get<double>()};
 }
 
@@ -92,7 +92,8 @@ TEST(EvalFixture, AgreesWithTheOpenCoodReference) {
   per_frame.per_frame_sort = true;
   expect_metrics(evaluate(frames, per_frame).overall, expected["per_frame"], "per-frame");
   // The two sort modes really differ on this fixture (so the check above is not vacuous).
-  EXPECT_GT(std::abs(expected["global"]["ap30"].get<double>() - expected["per_frame"]["ap30"].get<double>()),
+  EXPECT_GT(std::abs(expected["global"]["ap30"].get<double>() -
+                     expected["per_frame"]["ap30"].get<double>()),
             1e-3);
 }
 

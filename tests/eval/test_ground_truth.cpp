@@ -46,12 +46,12 @@ Frame make_frame() {
   f.agents = {learner, cav};
   const auto& T = f.agents[0].T_world_from_sensor;
   f.objects = {
-      make_object(1, ObjectClass::vehicle, world_box_at(T, 12.0, -3.0, 0.3), {5, 0}),   // seen
-      make_object(2, ObjectClass::vehicle, world_box_at(T, 20.0, 8.0, -1.0), {0, 9}),   // CAV only
-      make_object(3, ObjectClass::pedestrian, world_box_at(T, 5.0, 1.0, 0.0), {30, 30}),// class
-      make_object(4, ObjectClass::vehicle, world_box_at(T, 60.0, 0.0, 0.0), {50, 50}),  // out
-      make_object(5, ObjectClass::vehicle, world_box_at(T, -30.0, 2.0, 0.0), {1, 2}),   // 1 pt
-      make_object(6, ObjectClass::vehicle, world_box_at(T, 8.0, 8.0, 0.0), {0, 0}),     // unseen
+      make_object(1, ObjectClass::vehicle, world_box_at(T, 12.0, -3.0, 0.3), {5, 0}),  // seen
+      make_object(2, ObjectClass::vehicle, world_box_at(T, 20.0, 8.0, -1.0), {0, 9}),  // CAV only
+      make_object(3, ObjectClass::pedestrian, world_box_at(T, 5.0, 1.0, 0.0), {30, 30}),  // class
+      make_object(4, ObjectClass::vehicle, world_box_at(T, 60.0, 0.0, 0.0), {50, 50}),    // out
+      make_object(5, ObjectClass::vehicle, world_box_at(T, -30.0, 2.0, 0.0), {1, 2}),     // 1 pt
+      make_object(6, ObjectClass::vehicle, world_box_at(T, 8.0, 8.0, 0.0), {0, 0}),       // unseen
   };
   return f;
 }
@@ -100,8 +100,7 @@ TEST(GroundTruth, AnyRuleUsesEveryAgentsScan) {
 TEST(GroundTruth, MinPointsZeroKeepsEveryObjectInRange) {
   GroundTruthOptions opt;
   opt.min_points = 0;
-  EXPECT_EQ(ids(learner_ground_truth_objects(make_frame(), opt)),
-            (std::vector<int>{1, 2, 5, 6}));
+  EXPECT_EQ(ids(learner_ground_truth_objects(make_frame(), opt)), (std::vector<int>{1, 2, 5, 6}));
   opt.vehicles_only = false;
   EXPECT_EQ(ids(learner_ground_truth_objects(make_frame(), opt)),
             (std::vector<int>{1, 2, 3, 5, 6}));

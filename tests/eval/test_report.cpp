@@ -28,10 +28,10 @@ TEST(Report, JsonKeysAndUndefinedValues) {
   EXPECT_EQ(j["tp50"], 1);
   ASSERT_EQ(j["bands"].size(), 3u);
   EXPECT_EQ(j["bands"][1]["name"], "30-50m");
-  EXPECT_TRUE(j["bands"][1]["ap50"].is_null());      // no GT: undefined, not 0
+  EXPECT_TRUE(j["bands"][1]["ap50"].is_null());  // no GT: undefined, not 0
   EXPECT_TRUE(j["bands"][1]["recall50"].is_null());
   EXPECT_DOUBLE_EQ(j["bands"][1]["precision50"].get<double>(), 0.0);
-  EXPECT_TRUE(j["bands"][2]["max_m"].is_null());     // 50 m+
+  EXPECT_TRUE(j["bands"][2]["max_m"].is_null());  // 50 m+
   EXPECT_TRUE(j["bands"][2]["precision30"].is_null());
 
   const std::string table = format_table(r);

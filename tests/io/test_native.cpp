@@ -53,8 +53,8 @@ core::Frame make_frame(const std::string& seq, int index, std::uint32_t seed) {
     core::AgentFrame ag;
     ag.id = a == 2 ? 17 : a;
     ag.kind = a == 2 ? core::AgentKind::infrastructure : core::AgentKind::vehicle;
-    ag.T_world_from_sensor = core::make_pose(ud(rng) * 100, ud(rng) * 100, 1.9 + ud(rng), 0.01 * ud(rng),
-                                             0.02 * ud(rng), ud(rng));
+    ag.T_world_from_sensor = core::make_pose(ud(rng) * 100, ud(rng) * 100, 1.9 + ud(rng),
+                                             0.01 * ud(rng), 0.02 * ud(rng), ud(rng));
     ag.lidar.vertical_angles_deg = core::LidarSpec::uniform_angles(a == 2 ? 40 : 32, 10.67, -30.67);
     ag.lidar.azimuth_steps = 1800 + a;
     ag.lidar.horizontal_fov_deg = a == 2 ? 100.0 : 360.0;
@@ -66,7 +66,8 @@ core::Frame make_frame(const std::string& seq, int index, std::uint32_t seed) {
       ag.cloud.xyzi[1] = -0.0f;
       ag.cloud.xyzi[5] = std::numeric_limits<float>::denorm_min();
     }
-    if (ag.kind == core::AgentKind::vehicle) ag.box_world = core::Box3D{ud(rng), ud(rng), 0.8, 4.7, 1.9, 1.6, ud(rng)};
+    if (ag.kind == core::AgentKind::vehicle)
+      ag.box_world = core::Box3D{ud(rng), ud(rng), 0.8, 4.7, 1.9, 1.6, ud(rng)};
     f.agents.push_back(std::move(ag));
   }
   for (int i = 0; i < 5; ++i) {
@@ -165,7 +166,8 @@ TEST(Native, RoundTripIsBitExact) {
   EXPECT_EQ(back.split("all").size(), 6u);
   EXPECT_THROW((void)back.split("holdout"), UsageError);
   ASSERT_EQ(back.size(), src.size());
-  for (std::size_t i = 0; i < src.size(); ++i) expect_frames_identical(src.frames[i], back.frame(i));
+  for (std::size_t i = 0; i < src.size(); ++i)
+    expect_frames_identical(src.frames[i], back.frame(i));
   EXPECT_THROW((void)back.frame(6), Error);
 
   // Re-writing a NativeDataset keeps its attributes; options add to them.
@@ -259,15 +261,18 @@ TEST_F(NativeCorruption, MissingFieldIsNamedByItsPath) {
 
 TEST_F(NativeCorruption, WrongTypeAndRangeAreNamed) {
   replace_in(frame_json, frame_text, "\"azimuth_steps\":1800", "\"azimuth_steps\":\"1800\"");
-  EXPECT_EQ(data_error([&] { (void)read_native_frame(frame_dir); }).field(), "agents[0].lidar.azimuth_steps");
+  EXPECT_EQ(data_error([&] { (void)read_native_frame(frame_dir); }).field(),
+            "agents[0].lidar.azimuth_steps");
   replace_in(frame_json, frame_text, "\"dropout\":0.0123", "\"dropout\":1.5");
-  EXPECT_EQ(data_error([&] { (void)read_native_frame(frame_dir); }).field(), "agents[0].lidar.dropout");
+  EXPECT_EQ(data_error([&] { (void)read_native_frame(frame_dir); }).field(),
+            "agents[0].lidar.dropout");
   replace_in(frame_json, frame_text, "\"kind\":\"vehicle\"", "\"kind\":\"drone\"");
   EXPECT_EQ(data_error([&] { (void)read_native_frame(frame_dir); }).field(), "agents[0].kind");
   replace_in(frame_json, frame_text, "\"class\":\"pedestrian\"", "\"class\":\"tree\"");
   EXPECT_EQ(data_error([&] { (void)read_native_frame(frame_dir); }).field(), "objects[3].class");
   replace_in(frame_json, frame_text, "\"points_per_agent\":[0,", "\"points_per_agent\":[-1,");
-  EXPECT_EQ(data_error([&] { (void)read_native_frame(frame_dir); }).field(), "objects[0].points_per_agent[0]");
+  EXPECT_EQ(data_error([&] { (void)read_native_frame(frame_dir); }).field(),
+            "objects[0].points_per_agent[0]");
 }
 
 TEST_F(NativeCorruption, PointCountMismatchAndBadPose) {
@@ -279,7 +284,8 @@ TEST_F(NativeCorruption, PointCountMismatchAndBadPose) {
   std::string bad = frame_text;
   bad.replace(first, frame_text.find(',', first) - first, "1.5");
   write_text(frame_json, bad);
-  EXPECT_EQ(data_error([&] { (void)read_native_frame(frame_dir); }).field(), "agents[0].T_world_from_sensor");
+  EXPECT_EQ(data_error([&] { (void)read_native_frame(frame_dir); }).field(),
+            "agents[0].T_world_from_sensor");
 }
 
 TEST_F(NativeCorruption, DatasetYamlErrors) {
@@ -291,7 +297,8 @@ TEST_F(NativeCorruption, DatasetYamlErrors) {
   replace_in(yaml, yaml_text, "format: lde-native", "format: kitti");
   EXPECT_EQ(data_error([&] { NativeDataset d(dir); }).field(), "format");
 
-  write_text(yaml, yaml_text.substr(0, yaml_text.find("splits:")) + yaml_text.substr(yaml_text.find("\nframes:")));
+  write_text(yaml, yaml_text.substr(0, yaml_text.find("splits:")) +
+                       yaml_text.substr(yaml_text.find("\nframes:")));
   EXPECT_EQ(data_error([&] { NativeDataset d(dir); }).field(), "splits");
 
   write_text(yaml, yaml_text + "\n  - {sequence: \"s0\", index: \"three\"}\n");
@@ -304,10 +311,12 @@ TEST_F(NativeCorruption, DatasetYamlErrors) {
   EXPECT_EQ(data_error([&] { NativeDataset d(dir); }).field(), "splits.train.sequences[1]");
 
   replace_in(yaml, yaml_text, "attributes:\n", "attributes:\n  ? [a, b]\n  : x\n");
-  EXPECT_NE(std::string(data_error([&] { NativeDataset d(dir); }).what()).find("malformed YAML"), std::string::npos);
+  EXPECT_NE(std::string(data_error([&] { NativeDataset d(dir); }).what()).find("malformed YAML"),
+            std::string::npos);
 
   write_text(yaml, "format: [unclosed\n");
-  EXPECT_NE(std::string(data_error([&] { NativeDataset d(dir); }).what()).find("malformed YAML"), std::string::npos);
+  EXPECT_NE(std::string(data_error([&] { NativeDataset d(dir); }).what()).find("malformed YAML"),
+            std::string::npos);
 
   fs::remove(yaml);
   EXPECT_THROW(NativeDataset d(dir), IoError);

@@ -91,7 +91,8 @@ void validate(const EvalOptions& options);
 
 /// AP (and recall/precision) of `frames`, overall and per band. Throws DataError (path
 /// "frames[i]") when scores are missing, of the wrong count, or not finite.
-[[nodiscard]] EvalResult evaluate(std::span<const EvalFrame> frames, const EvalOptions& options = {});
+[[nodiscard]] EvalResult evaluate(std::span<const EvalFrame> frames,
+                                  const EvalOptions& options = {});
 
 /// Recall/precision of a label set (paper Table II): every label counts (or those with
 /// score >= score_threshold); the matching is the same as AP's. Scores may be absent.
