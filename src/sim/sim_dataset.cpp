@@ -15,6 +15,11 @@ namespace {
 constexpr std::size_t kCachedSequences = 4;  // sequence worlds kept (frames are read in order)
 constexpr double kCullMargin_m = 10.0;  // actors this far past every agent's range are left out
 constexpr double kPi = 3.14159265358979323846;
+constexpr int kMaxSequences = 100000;
+// 5 s at 10 Hz. Traffic drives in straight lines (≤ 13 m/s); over 5 s the agents stay on the road
+// grid (60 sequences per preset: 1 of 563 agents ends just past the outermost road), over 10 s
+// CAVs of the smaller v2xsim towns leave it (13 of 559).
+constexpr int kMaxFramesPerSequence = 50;
 
 }  // namespace
 
@@ -57,6 +62,14 @@ SimDataset::SimDataset(SimOptions options) : options_(std::move(options)) {
   if (options_.frames_per_sequence <= 0)
     throw UsageError(fmt::format("simulator: frames per sequence must be > 0 (got {})",
                                  options_.frames_per_sequence));
+  if (options_.sequences > kMaxSequences)
+    throw UsageError(fmt::format("simulator: at most {} sequences (got {})", kMaxSequences,
+                                 options_.sequences));
+  if (options_.frames_per_sequence > kMaxFramesPerSequence)
+    throw UsageError(fmt::format(
+        "simulator: at most {} frames per sequence (got {}): the traffic drives in straight lines "
+        "and would leave the town; use more sequences",
+        kMaxFramesPerSequence, options_.frames_per_sequence));
   if (options_.threads < 0)
     throw UsageError(fmt::format("simulator: threads must be >= 0 (got {})", options_.threads));
   sequence_split_ = core::split_of_sequences(static_cast<std::size_t>(options_.sequences));

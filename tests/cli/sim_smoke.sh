@@ -61,6 +61,7 @@ check "unknown preset" 2 "unknown simulator preset 'carla'" -- "$LDE" simulate -
 expect "nothing for an unknown preset" test ! -e "$T/c" -a ! -e "$T/c.partial"
 check "zero frames" 2 "frames per sequence must be > 0" -- "$LDE" simulate --frames 0 --out "$T/z"
 check "negative frames" 2 "frames per sequence must be > 0" -- "$LDE" simulate --frames -3 --out "$T/z"
+check "too many frames" 2 "at most 50 frames per sequence" -- "$LDE" simulate --frames 51 --out "$T/z"
 check "zero sequences" 2 "sequences must be > 0" -- "$LDE" simulate --sequences 0 --out "$T/z"
 expect "nothing for bad sizes" test ! -e "$T/z" -a ! -e "$T/z.partial"
 check "unwritable output" 3 "/dev/null/x" -- "$LDE" simulate --sequences 1 --frames 1 --out /dev/null/x

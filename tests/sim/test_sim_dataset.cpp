@@ -84,6 +84,11 @@ TEST(SimDataset, BadArgumentsAreUsageErrors) {
   o.sequences = -2;
   EXPECT_THROW(SimDataset{o}, UsageError);
   o = small("source");
+  o.frames_per_sequence = 51;  // the traffic would leave the town
+  EXPECT_THROW(SimDataset{o}, UsageError);
+  o.frames_per_sequence = 50;
+  EXPECT_NO_THROW(SimDataset{o});
+  o = small("source");
   o.threads = -1;
   EXPECT_THROW(SimDataset{o}, UsageError);
   o = small("source");
