@@ -33,7 +33,7 @@ lde::cli::Register reg{
       app.add_option(
           "--sequences", a->sequences,
           "Number of sequences, split 8:1:1 train/val/test (default: source 40, v2xsim/dair 30)");
-      app.add_option("--frames", a->frames, "Frames per sequence at 10 Hz (default 25)");
+      app.add_option("--frames", a->frames, "Frames per sequence at 10 Hz (default 25, at most 50)");
       app.add_option("--seed", a->seed, "Seed; sequences differ by (preset, seed, index)")
           ->capture_default_str();
       app.add_option("--threads", a->threads,
