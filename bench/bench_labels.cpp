@@ -137,6 +137,21 @@ void BM_FovFilter(benchmark::State& state) {
 }
 BENCHMARK(BM_FovFilter)->Unit(benchmark::kMillisecond);
 
+// The same with a workspace reused across frames (what `lde filter` does).
+void BM_FovFilterWorkspace(benchmark::State& state) {
+  const Scene& s = scene();
+  const auto o = options();
+  lde::labels::FovFilterWorkspace workspace;
+  lde::labels::FovFilterResult r;
+  for (auto _ : state) {
+    r = lde::labels::fov_filter(s.labels, s.cloud, o, workspace);
+    benchmark::DoNotOptimize(r.kept.data());
+  }
+  set_counters(state, r);
+  state.SetItemsProcessed(state.iterations() * static_cast<std::int64_t>(s.labels.size()));
+}
+BENCHMARK(BM_FovFilterWorkspace)->Unit(benchmark::kMillisecond);
+
 // With the beam-gap fill of the source LiDAR (64 beams over 26.9°: 0.427° apart).
 void BM_FovFilterBeamGap(benchmark::State& state) {
   const Scene& s = scene();

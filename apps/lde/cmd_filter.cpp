@@ -102,6 +102,7 @@ int run(FilterArgs& a) {
   std::size_t used = 0;
   {
     lde::Progress progress("fov filter", indices.size());
+    lde::labels::FovFilterWorkspace workspace;  // buffers reused from frame to frame
     for (const std::size_t i : indices) {
       const lde::core::Frame frame = dataset->frame(i);
       progress.advance();
@@ -124,7 +125,7 @@ int run(FilterArgs& a) {
       if (a.beam_gap_auto) fo.beam_gap_deg = lde::labels::mean_beam_gap_deg(learner.lidar);
       lde::labels::FovFilterResult r;
       try {
-        r = lde::labels::fov_filter(boxes, learner.cloud, fo);
+        r = lde::labels::fov_filter(boxes, learner.cloud, fo, workspace);
       } catch (const lde::DataError& e) {
         throw lde::DataError(a.labels, "frames[" + std::to_string(it->second) + "]." + e.field(),
                              e.what());

@@ -96,8 +96,17 @@ FovFilterCounts& FovFilterCounts::operator+=(const FovFilterCounts& o) {
   return *this;
 }
 
+FovFilterWorkspace::FovFilterWorkspace() : occupancy_(std::make_unique<VoxelOccupancy>()) {}
+FovFilterWorkspace::~FovFilterWorkspace() = default;
+
 FovFilterResult fov_filter(std::span<const core::Box3D> boxes, const core::PointCloud& cloud,
                            const FovFilterOptions& options) {
+  FovFilterWorkspace workspace;
+  return fov_filter(boxes, cloud, options, workspace);
+}
+
+FovFilterResult fov_filter(std::span<const core::Box3D> boxes, const core::PointCloud& cloud,
+                           const FovFilterOptions& options, FovFilterWorkspace& workspace) {
   validate(options);
   const std::size_t n = boxes.size();
   for (std::size_t i = 0; i < n; ++i) {
@@ -139,7 +148,8 @@ FovFilterResult fov_filter(std::span<const core::Box3D> boxes, const core::Point
   if (options.exclude_ground) {
     occ_options.min_z_m = origin.z() - options.mount_height_m + options.ground_clearance_m;
   }
-  VoxelOccupancy occupancy(occ_options);
+  VoxelOccupancy& occupancy = workspace.occupancy();
+  occupancy.set_options(occ_options);
   if (use_points) {
     occupancy.build(cloud.span());
     const OccupancyStats& s = occupancy.stats();

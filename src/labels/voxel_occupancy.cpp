@@ -8,18 +8,32 @@
 
 namespace lde::labels {
 
-VoxelOccupancy::VoxelOccupancy(const OccupancyOptions& options) : options_(options) {
-  if (!(std::isfinite(options.voxel_size_m) && options.voxel_size_m > 0)) {
+namespace {
+
+void validate_occupancy(const OccupancyOptions& o) {
+  if (!(std::isfinite(o.voxel_size_m) && o.voxel_size_m > 0)) {
     throw ConfigError("", "voxel_size_m",
-                      "must be finite and > 0, got " + std::to_string(options.voxel_size_m));
+                      "must be finite and > 0, got " + std::to_string(o.voxel_size_m));
   }
-  if (std::isnan(options.min_z_m)) throw ConfigError("", "min_z_m", "is NaN");
-  if (!(std::isfinite(options.beam_gap_rad) && options.beam_gap_rad >= 0 &&
-        options.beam_gap_rad < 0.5)) {
+  if (std::isnan(o.min_z_m)) throw ConfigError("", "min_z_m", "is NaN");
+  if (!(std::isfinite(o.beam_gap_rad) && o.beam_gap_rad >= 0 &&
+        o.beam_gap_rad < 0.5)) {
     throw ConfigError("", "beam_gap_rad",
-                      "must be in [0, 0.5) rad, got " + std::to_string(options.beam_gap_rad));
+                      "must be in [0, 0.5) rad, got " + std::to_string(o.beam_gap_rad));
   }
-  if (!options.sensor_origin.allFinite()) throw ConfigError("", "sensor_origin", "not finite");
+  if (!o.sensor_origin.allFinite()) throw ConfigError("", "sensor_origin", "not finite");
+}
+
+}  // namespace
+
+VoxelOccupancy::VoxelOccupancy(const OccupancyOptions& options) : options_(options) {
+  validate_occupancy(options);
+}
+
+void VoxelOccupancy::set_options(const OccupancyOptions& options) {
+  validate_occupancy(options);
+  options_ = options;
+  build({});
 }
 
 void VoxelOccupancy::grow() {
@@ -70,9 +84,11 @@ void VoxelOccupancy::build(std::span<const float> xyzi) {
   point_brick_.clear();
   point_local_.clear();
   point_xyz_.clear();
-  point_brick_.reserve(n);
-  point_local_.reserve(n);
-  point_xyz_.reserve(n);
+  // With the beam-gap fill a point usually lands in 1–3 voxels.
+  const std::size_t expected = options_.beam_gap_rad > 0 ? 3 * n : n;
+  point_brick_.reserve(expected);
+  point_local_.reserve(expected);
+  point_xyz_.reserve(expected);
 
   // LiDAR clouds come ordered by beam and azimuth: consecutive points mostly share a brick, so the
   // last brick is cached and the hash table is touched far less than once per point.

@@ -452,6 +452,38 @@ TEST(FovFilter, ResultIndependentOfInputOrder) {
   EXPECT_EQ(back, r.kept);
 }
 
+// Property: a workspace reused across frames (different clouds, options and boxes) gives the
+// same results as a fresh one.
+TEST(FovFilter, WorkspaceReuseGivesTheSameResults) {
+  PointCloud wall, gap_wall = ring_wall(20.0, 1.3), empty;
+  add_wall(wall, 10.0, -5.0, 5.0, 2.0);
+  auto with_gap = opts();
+  with_gap.beam_gap_deg = 1.3;
+  auto no_points = opts();
+  no_points.los_points = false;
+  const std::vector<Box3D> a{car(20.0, 0.4), car(20.0, -12.0), car(30.0, 0.5)};
+  const std::vector<Box3D> b{car(30.0, 0.5), car(15.0, 1.0, 0.05), car(15.4, 0.0, 0.1)};
+  struct Case {
+    const std::vector<Box3D>* boxes;
+    const PointCloud* cloud;
+    FovFilterOptions o;
+  };
+  const std::vector<Case> cases{{&a, &wall, opts()},      {&b, &gap_wall, with_gap},
+                                {&a, &gap_wall, opts()},  {&b, &empty, opts()},
+                                {&a, &wall, no_points},   {&a, &wall, opts()}};
+  FovFilterWorkspace ws;
+  for (std::size_t c = 0; c < cases.size(); ++c) {
+    const auto fresh = fov_filter(*cases[c].boxes, *cases[c].cloud, cases[c].o);
+    const auto reused = fov_filter(*cases[c].boxes, *cases[c].cloud, cases[c].o, ws);
+    EXPECT_EQ(fresh.kept, reused.kept) << "case " << c;
+    EXPECT_EQ(fresh.occupied_voxels, reused.occupied_voxels) << "case " << c;
+    for (std::size_t i = 0; i < fresh.verdicts.size(); ++i) {
+      EXPECT_EQ(fresh.verdicts[i].verdict, reused.verdicts[i].verdict);
+      EXPECT_EQ(fresh.verdicts[i].rays_blocked_point, reused.verdicts[i].rays_blocked_point);
+    }
+  }
+}
+
 TEST(PreparedBox, LineIntervalMatchesSampling) {
   const Box3D b{3.0, -1.0, 0.5, 4.0, 2.0, 1.5, 0.7};
   const PreparedBox p(b);

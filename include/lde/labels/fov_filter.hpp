@@ -19,6 +19,7 @@
 #include <Eigen/Core>
 #include <cstddef>
 #include <cstdint>
+#include <memory>
 #include <span>
 #include <string_view>
 #include <vector>
@@ -126,6 +127,23 @@ struct FovFilterResult {
   std::size_t occupied_voxels = 0;
 };
 
+class VoxelOccupancy;
+
+/// Buffers fov_filter reuses from frame to frame (the voxel occupancy and its point lists), so a
+/// loop over frames does not allocate and page-fault megabytes per frame. Not thread-safe: one per
+/// thread.
+class FovFilterWorkspace {
+ public:
+  FovFilterWorkspace();
+  ~FovFilterWorkspace();
+  FovFilterWorkspace(const FovFilterWorkspace&) = delete;
+  FovFilterWorkspace& operator=(const FovFilterWorkspace&) = delete;
+  VoxelOccupancy& occupancy() { return *occupancy_; }
+
+ private:
+  std::unique_ptr<VoxelOccupancy> occupancy_;
+};
+
 /// Runs the filter. `boxes`: CP boxes in the learner's sensor frame (DESIGN §3 conventions);
 /// `cloud`: the learner's own scan in the same frame. Points with a NaN/Inf coordinate are ignored
 /// (and counted in the result): they are "no return" markers in organised clouds, not obstacles.
@@ -134,5 +152,10 @@ struct FovFilterResult {
 [[nodiscard]] FovFilterResult fov_filter(std::span<const core::Box3D> boxes,
                                          const core::PointCloud& cloud,
                                          const FovFilterOptions& options = {});
+/// The same, with the buffers of `workspace` (same result).
+[[nodiscard]] FovFilterResult fov_filter(std::span<const core::Box3D> boxes,
+                                         const core::PointCloud& cloud,
+                                         const FovFilterOptions& options,
+                                         FovFilterWorkspace& workspace);
 
 }  // namespace lde::labels

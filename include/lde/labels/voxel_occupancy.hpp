@@ -123,6 +123,10 @@ class VoxelOccupancy {
   /// Throws ConfigError for a voxel size that is not finite and > 0 or a NaN min_z_m.
   explicit VoxelOccupancy(const OccupancyOptions& options = {});
 
+  /// Changes the options for the next build (validated as by the constructor); the contents are
+  /// cleared. Keeps the memory, so one object can serve frame after frame.
+  void set_options(const OccupancyOptions& options);
+
   /// Replaces the contents with the occupancy of `xyzi` (N×4 float32 [x, y, z, i], metres).
   /// Points with a non-finite coordinate are ignored and counted. Reuses memory across calls.
   void build(std::span<const float> xyzi);
