@@ -131,7 +131,9 @@ target_link_libraries(lde PRIVATE lde_core CLI11::CLI11 yaml-cpp nlohmann_json::
 if(LDE_WITH_TORCH)
   target_link_libraries(lde PRIVATE lde_nn)
   target_compile_definitions(lde PRIVATE LDE_WITH_TORCH=1)
-  target_precompile_headers(lde REUSE_FROM lde_nn)
+  # Its own torch PCH: REUSE_FROM lde_nn is rejected by GCC (-fPIC library vs -fPIE executable:
+  # "created and used with different settings of -fpie"), so every TU parsed torch in full.
+  target_precompile_headers(lde PRIVATE ${CMAKE_SOURCE_DIR}/include/lde/nn/torch_pch.hpp)
 endif()
 
 # ---------------------------------------------------------------------------------------------
