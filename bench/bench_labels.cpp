@@ -40,7 +40,12 @@ Scene make_scene() {
   std::vector<Box3D> cars;
   while (cars.size() < kBoxes) {
     const double r = 5.0 + 60.0 * u01(rng), a = 2 * std::numbers::pi * u01(rng);
-    const Box3D c{r * std::cos(a), r * std::sin(a), ground + 0.8, 4.5, 1.9, 1.6,
+    const Box3D c{r * std::cos(a),
+                  r * std::sin(a),
+                  ground + 0.8,
+                  4.5,
+                  1.9,
+                  1.6,
                   std::numbers::pi * (2 * u01(rng) - 1)};
     bool free = true;
     for (const Box3D& o : cars) free = free && std::hypot(o.x - c.x, o.y - c.y) > 5.5;
@@ -49,8 +54,13 @@ Scene make_scene() {
   std::vector<Box3D> buildings;
   while (buildings.size() < 30) {
     const double r = 20.0 + 80.0 * u01(rng), a = 2 * std::numbers::pi * u01(rng);
-    const Box3D b{r * std::cos(a), r * std::sin(a), ground + 5.0, 8 + 10 * u01(rng),
-                  8 + 10 * u01(rng), 10.0, std::numbers::pi * u01(rng)};
+    const Box3D b{r * std::cos(a),
+                  r * std::sin(a),
+                  ground + 5.0,
+                  8 + 10 * u01(rng),
+                  8 + 10 * u01(rng),
+                  10.0,
+                  std::numbers::pi * u01(rng)};
     bool free = true;
     for (const Box3D& c : cars) free = free && std::hypot(b.x - c.x, b.y - c.y) > 14.0;
     if (free) buildings.push_back(b);
@@ -216,8 +226,8 @@ void BM_TraverseVoxels(benchmark::State& state) {
     benchmark::DoNotOptimize(voxels);
   }
   state.SetItemsProcessed(state.iterations() * static_cast<std::int64_t>(ends.size()));
-  state.counters["voxels/s"] = benchmark::Counter(static_cast<double>(voxels),
-                                                  benchmark::Counter::kIsRate);
+  state.counters["voxels/s"] =
+      benchmark::Counter(static_cast<double>(voxels), benchmark::Counter::kIsRate);
   state.SetLabel("items = rays");
 }
 BENCHMARK(BM_TraverseVoxels);

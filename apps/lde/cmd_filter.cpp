@@ -177,14 +177,16 @@ int run(FilterArgs& a) {
               pct(counts.overlapping), o.non_occlusion ? "" : "  [rule off]");
   std::printf("rays blocked: %zu by closer accepted boxes, %zu by occupied voxels\n", rays_box,
               rays_point);
-  if (nan_points > 0) std::printf("ignored %zu cloud points with NaN/Inf coordinates\n", nan_points);
+  if (nan_points > 0)
+    std::printf("ignored %zu cloud points with NaN/Inf coordinates\n", nan_points);
   if (frames_without_labels > 0) {
     std::printf("%zu frames of split %s have no entry in %s (nothing written for them)\n",
                 frames_without_labels, a.split.c_str(), a.labels.c_str());
   }
   if (frames_not_filtered > 0) {
-    std::printf("%zu frames of %s are not among the frames filtered (other split or --limit): dropped\n",
-                frames_not_filtered, a.labels.c_str());
+    std::printf(
+        "%zu frames of %s are not among the frames filtered (other split or --limit): dropped\n",
+        frames_not_filtered, a.labels.c_str());
   }
   std::printf("wrote %zu labels in %zu frames to %s\n", counts.kept, out.frames.size(),
               a.out.c_str());
@@ -196,36 +198,46 @@ lde::cli::Register reg{
     [](CLI::App& app) {
       auto a = std::make_shared<FilterArgs>();
       auto& o = a->opt;
-      app.add_option("--labels", a->labels, "Labels: detections JSON in the learner frame (CP boxes)")
+      app.add_option("--labels", a->labels,
+                     "Labels: detections JSON in the learner frame (CP boxes)")
           ->required();
-      app.add_option("--data", a->data, "Dataset with the learner's clouds: a directory or sim:PRESET[:SEED]")
+      app.add_option("--data", a->data,
+                     "Dataset with the learner's clouds: a directory or sim:PRESET[:SEED]")
           ->required();
-      app.add_option("--format", a->format, "Force a dataset reader (native, ...); default: auto-detect");
-      app.add_option("--split", a->split, "Split: train (= adaptation), val, test, all")->capture_default_str();
+      app.add_option("--format", a->format,
+                     "Force a dataset reader (native, ...); default: auto-detect");
+      app.add_option("--split", a->split, "Split: train (= adaptation), val, test, all")
+          ->capture_default_str();
       app.add_option("--out", a->out, "Output: the filtered labels (detections JSON)")->required();
       app.add_option("--limit", a->limit, "Filter only the first N frames of the split (0: all)")
           ->capture_default_str();
       app.add_flag("--no-shrink", a->no_shrink, "Ablation: no eq. (7) shrink (epsilon = 1)");
       app.add_flag("--no-los", a->no_los, "Ablation: no line-of-sight test");
-      app.add_flag("--no-los-boxes", a->no_los_boxes, "Ablation: closer accepted boxes do not block rays");
-      app.add_flag("--no-los-points", a->no_los_points, "Ablation: the learner's cloud does not block rays");
+      app.add_flag("--no-los-boxes", a->no_los_boxes,
+                   "Ablation: closer accepted boxes do not block rays");
+      app.add_flag("--no-los-points", a->no_los_points,
+                   "Ablation: the learner's cloud does not block rays");
       app.add_flag("--no-occlusion", a->no_occlusion, "Ablation: no BEV non-occlusion test");
       app.add_flag("--no-range", a->no_range, "Ablation: no LiDAR range test");
       app.add_option("--eps-max", o.eps.eps_max, "epsilon_max of eq. (7)")->capture_default_str();
       app.add_option("--eps-min", o.eps.eps_min, "epsilon_min of eq. (7)")->capture_default_str();
-      app.add_option("--lambda", o.eps.lambda_per_m, "lambda of eq. (7), 1/m")->capture_default_str();
+      app.add_option("--lambda", o.eps.lambda_per_m, "lambda of eq. (7), 1/m")
+          ->capture_default_str();
       app.add_option("--voxel", o.voxel_size_m, "Occupancy voxel, m")->capture_default_str();
       app.add_option("--own-margin", o.own_box_margin_m,
                      "The target's own points: its unshrunken box grown by this, m")
           ->capture_default_str();
       app.add_option("--ground-clearance", o.ground_clearance_m,
-                     "Points lower than this above the ground (mount height below the sensor) do not occupy, m")
+                     "Points lower than this above the ground (mount height below the sensor) do "
+                     "not occupy, m")
           ->capture_default_str();
       app.add_option("--beam-gap", o.beam_gap_deg,
-                     "Beam-gap fill: a return occupies its voxel column over +-range*gap/2 (degrees; 0 = off)")
+                     "Beam-gap fill: a return occupies its voxel column over +-range*gap/2 "
+                     "(degrees; 0 = off)")
           ->capture_default_str();
-      app.add_flag("--beam-gap-auto", a->beam_gap_auto,
-                   "Beam-gap fill with the learner LiDAR's mean beam spacing (overrides --beam-gap)");
+      app.add_flag(
+          "--beam-gap-auto", a->beam_gap_auto,
+          "Beam-gap fill with the learner LiDAR's mean beam spacing (overrides --beam-gap)");
       app.add_option("--range", a->range_m, "LiDAR range, m (default: the learner's LidarSpec)");
       return [a] { return run(*a); };
     }};

@@ -40,13 +40,15 @@ constexpr double kTouchM = 1e-6;
 
 void validate(const FovFilterOptions& o) {
   const auto& e = o.eps;
-  require(e.eps_max > 0 && e.eps_max <= 1, "eps.eps_max", "must be in (0, 1], got " + num(e.eps_max));
+  require(e.eps_max > 0 && e.eps_max <= 1, "eps.eps_max",
+          "must be in (0, 1], got " + num(e.eps_max));
   require(e.eps_min > 0 && e.eps_min <= e.eps_max, "eps.eps_min",
           "must be in (0, eps_max], got " + num(e.eps_min));
   require(std::isfinite(e.lambda_per_m) && e.lambda_per_m >= 0, "eps.lambda_per_m",
           "must be finite and >= 0 (1/m), got " + num(e.lambda_per_m));
   require(o.sensor_origin.allFinite(), "sensor_origin", "must be finite");
-  require(o.range_m > 0 && !std::isnan(o.range_m), "range_m", "must be > 0 (m), got " + num(o.range_m));
+  require(o.range_m > 0 && !std::isnan(o.range_m), "range_m",
+          "must be > 0 (m), got " + num(o.range_m));
   require(o.horizontal_fov_deg > 0 && o.horizontal_fov_deg <= 360, "horizontal_fov_deg",
           "must be in (0, 360], got " + num(o.horizontal_fov_deg));
   require(std::isfinite(o.mount_height_m) && o.mount_height_m > 0, "mount_height_m",
@@ -79,10 +81,14 @@ double mean_beam_gap_deg(const core::LidarSpec& lidar) {
 
 std::string_view to_string(Verdict v) {
   switch (v) {
-    case Verdict::kept: return "kept";
-    case Verdict::out_of_range: return "out_of_range";
-    case Verdict::not_visible: return "not_visible";
-    case Verdict::overlapping: return "overlapping";
+    case Verdict::kept:
+      return "kept";
+    case Verdict::out_of_range:
+      return "out_of_range";
+    case Verdict::not_visible:
+      return "not_visible";
+    case Verdict::overlapping:
+      return "overlapping";
   }
   return "?";
 }
@@ -193,10 +199,11 @@ FovFilterResult fov_filter(std::span<const core::Box3D> boxes, const core::Point
       // The target's own points (unshrunken box + margin) do not occupy.
       const core::Box3D& ob = boxes[i];
       const double m = options.own_box_margin_m;
-      const PreparedBox own(core::Box3D{ob.x, ob.y, ob.z, ob.l + 2 * m, ob.w + 2 * m, ob.h + 2 * m,
-                                        ob.yaw});
+      const PreparedBox own(
+          core::Box3D{ob.x, ob.y, ob.z, ob.l + 2 * m, ob.w + 2 * m, ob.h + 2 * m, ob.yaw});
       const auto blocks_voxel = [&](const VoxelKey& k) {
-        const Eigen::Vector3d c((k.x + 0.5) * voxel_m, (k.y + 0.5) * voxel_m, (k.z + 0.5) * voxel_m);
+        const Eigen::Vector3d c((k.x + 0.5) * voxel_m, (k.y + 0.5) * voxel_m,
+                                (k.z + 0.5) * voxel_m);
         if (!own.may_touch_sphere(c, voxel_half_diag)) return true;
         bool foreign = false;
         occupancy.for_each_point(k, [&](const Eigen::Vector3f& p) {

@@ -16,8 +16,7 @@ void validate_occupancy(const OccupancyOptions& o) {
                       "must be finite and > 0, got " + std::to_string(o.voxel_size_m));
   }
   if (std::isnan(o.min_z_m)) throw ConfigError("", "min_z_m", "is NaN");
-  if (!(std::isfinite(o.beam_gap_rad) && o.beam_gap_rad >= 0 &&
-        o.beam_gap_rad < 0.5)) {
+  if (!(std::isfinite(o.beam_gap_rad) && o.beam_gap_rad >= 0 && o.beam_gap_rad < 0.5)) {
     throw ConfigError("", "beam_gap_rad",
                       "must be in [0, 0.5) rad, got " + std::to_string(o.beam_gap_rad));
   }
@@ -72,8 +71,8 @@ bool VoxelOccupancy::occupied(const VoxelKey& key) const {
 
 void VoxelOccupancy::build(std::span<const float> xyzi) {
   if (xyzi.size() % 4 != 0) {
-    throw DataError("", "points", "cloud buffer of " + std::to_string(xyzi.size()) +
-                                      " floats is not N×4");
+    throw DataError("", "points",
+                    "cloud buffer of " + std::to_string(xyzi.size()) + " floats is not N×4");
   }
   const std::size_t n = xyzi.size() / 4;
   stats_ = {};

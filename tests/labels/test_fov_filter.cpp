@@ -18,8 +18,8 @@ namespace {
 using core::Box3D;
 using core::PointCloud;
 
-constexpr double kMount = 1.7;         // sensor above the ground, m (v2xsim preset)
-constexpr double kGround = -kMount;    // ground plane z in the sensor frame
+constexpr double kMount = 1.7;       // sensor above the ground, m (v2xsim preset)
+constexpr double kGround = -kMount;  // ground plane z in the sensor frame
 
 // A car standing on the ground at (x, y) with heading yaw.
 Box3D car(double x, double y, double yaw = 0.3) {
@@ -64,8 +64,8 @@ void add_visible_surface(PointCloud& c, const Box3D& b, double step = 0.1) {
         const Eigen::Vector3d w(p.cos_yaw * q.x() - p.sin_yaw * q.y() + p.center.x(),
                                 p.sin_yaw * q.x() + p.cos_yaw * q.y() + p.center.y(),
                                 q.z() + p.center.z());
-        c.push_back(static_cast<float>(w.x()), static_cast<float>(w.y()),
-                    static_cast<float>(w.z()), 0.5f);
+        c.push_back(static_cast<float>(w.x()), static_cast<float>(w.y()), static_cast<float>(w.z()),
+                    0.5f);
       }
   }
 }
@@ -148,7 +148,8 @@ TEST(FovFilter, OwnSurfacePointsDoNotBlockButHideWhatIsBehind) {
   PointCloud cloud;
   add_visible_surface(cloud, near_car, /*step=*/0.05);
   add_ground(cloud, 0.0, 40.0, -6.0, 6.0);
-  // The car's own points lie between the sensor and the shrunken box's faces: they must not hide it.
+  // The car's own points lie between the sensor and the shrunken box's faces: they must not hide
+  // it.
   EXPECT_EQ(kept({near_car}, cloud, opts()), (std::vector<std::size_t>{0}));
   // Without the car itself among the labels, a low box straight behind it is hidden by those
   // same points.
@@ -348,8 +349,8 @@ TEST(FovFilter, EachSwitchTurnsItsRuleOff) {
   // Shrink: side by side 1.8 m apart, the unshrunken footprints (1.9 m wide) overlap.
   o = opts();
   o.shrink = false;
-  const auto r = fov_filter(std::vector<Box3D>{car(15.0, -0.8, 0.0), car(15.0, 1.0, 0.0)},
-                            PointCloud{}, o);
+  const auto r =
+      fov_filter(std::vector<Box3D>{car(15.0, -0.8, 0.0), car(15.0, 1.0, 0.0)}, PointCloud{}, o);
   EXPECT_EQ(r.kept.size(), 1u);
   EXPECT_EQ(r.verdicts[0].shrink, 1.0);
   EXPECT_EQ(r.verdicts[0].shrunken, (Box3D{car(15.0, -0.8, 0.0)}));
@@ -468,9 +469,9 @@ TEST(FovFilter, WorkspaceReuseGivesTheSameResults) {
     const PointCloud* cloud;
     FovFilterOptions o;
   };
-  const std::vector<Case> cases{{&a, &wall, opts()},      {&b, &gap_wall, with_gap},
-                                {&a, &gap_wall, opts()},  {&b, &empty, opts()},
-                                {&a, &wall, no_points},   {&a, &wall, opts()}};
+  const std::vector<Case> cases{{&a, &wall, opts()},     {&b, &gap_wall, with_gap},
+                                {&a, &gap_wall, opts()}, {&b, &empty, opts()},
+                                {&a, &wall, no_points},  {&a, &wall, opts()}};
   FovFilterWorkspace ws;
   for (std::size_t c = 0; c < cases.size(); ++c) {
     const auto fresh = fov_filter(*cases[c].boxes, *cases[c].cloud, cases[c].o);
@@ -503,7 +504,8 @@ TEST(PreparedBox, LineIntervalMatchesSampling) {
         EXPECT_GE(t, t0 - 1e-9);
         EXPECT_LE(t, t1 + 1e-9);
       } else if (hit && t > t0 + 1e-3 && t < t1 - 1e-3) {
-        ADD_FAILURE() << "t = " << t << " is inside [" << t0 << ", " << t1 << "] but not in the box";
+        ADD_FAILURE() << "t = " << t << " is inside [" << t0 << ", " << t1
+                      << "] but not in the box";
       }
     }
     hits += hit;

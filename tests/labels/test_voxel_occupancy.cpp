@@ -64,11 +64,21 @@ std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>> random_segments(int n, 
   for (int i = 0; i < n; ++i) {
     Eigen::Vector3d a(u(rng), u(rng), u(rng)), b(u(rng), u(rng), u(rng));
     switch (kind(rng)) {
-      case 0: a = Eigen::Vector3d(cell(rng), cell(rng), cell(rng)) * 0.2; break;  // on a corner
-      case 1: b.y() = a.y(); break;                                               // in a plane
-      case 2: b.y() = a.y(); b.z() = a.z(); break;                                // along an axis
-      case 3: b = a + 1e-3 * (b - a); break;                                      // very short
-      default: break;
+      case 0:
+        a = Eigen::Vector3d(cell(rng), cell(rng), cell(rng)) * 0.2;
+        break;  // on a corner
+      case 1:
+        b.y() = a.y();
+        break;  // in a plane
+      case 2:
+        b.y() = a.y();
+        b.z() = a.z();
+        break;  // along an axis
+      case 3:
+        b = a + 1e-3 * (b - a);
+        break;  // very short
+      default:
+        break;
     }
     out.emplace_back(a, b);
   }
@@ -238,8 +248,8 @@ TEST(VoxelOccupancy, FirstBlockingMatchesBruteForce) {
   for (const auto& [a, b] : random_segments(400, 5)) {
     VoxelKey hit;
     double t_hit = -1;
-    const bool found =
-        occ.first_blocking(a, b, 1.0, [](const VoxelKey&) { return true; }, &hit, &t_hit);
+    const bool found = occ.first_blocking(
+        a, b, 1.0, [](const VoxelKey&) { return true; }, &hit, &t_hit);
     // Brute force: the smallest entry parameter over occupied voxels met with positive length.
     double best = std::numeric_limits<double>::infinity();
     double best_touch = std::numeric_limits<double>::infinity();
@@ -280,16 +290,19 @@ TEST(VoxelOccupancy, FirstBlockingHonoursLimitAndPredicate) {
   const Eigen::Vector3d a(0.1, 0.1, 0.1), b(6.1, 0.1, 0.1);
   VoxelKey hit;
   double t = 0;
-  ASSERT_TRUE(occ.first_blocking(a, b, 1.0, [](const VoxelKey&) { return true; }, &hit, &t));
+  ASSERT_TRUE(occ.first_blocking(
+      a, b, 1.0, [](const VoxelKey&) { return true; }, &hit, &t));
   EXPECT_EQ(hit, (VoxelKey{10, 0, 0}));
   EXPECT_NEAR(t, (2.0 - 0.1) / 6.0, 1e-12);
   // The predicate can declare a voxel free: the next one blocks.
-  ASSERT_TRUE(occ.first_blocking(a, b, 1.0, [](const VoxelKey& k) { return k.x != 10; }, &hit, &t));
+  ASSERT_TRUE(occ.first_blocking(
+      a, b, 1.0, [](const VoxelKey& k) { return k.x != 10; }, &hit, &t));
   EXPECT_EQ(hit, (VoxelKey{20, 0, 0}));
   // Voxels entered at or after t_limit do not count.
   EXPECT_FALSE(
       occ.first_blocking(a, b, (2.0 - 0.1) / 6.0 - 1e-9, [](const VoxelKey&) { return true; }));
-  EXPECT_TRUE(occ.first_blocking(a, b, (2.0 - 0.1) / 6.0 + 1e-9, [](const VoxelKey&) { return true; }));
+  EXPECT_TRUE(
+      occ.first_blocking(a, b, (2.0 - 0.1) / 6.0 + 1e-9, [](const VoxelKey&) { return true; }));
 }
 
 }  // namespace

@@ -7,10 +7,10 @@
 //   3. range: a box whose centre is beyond the learner's LiDAR range (or outside its horizontal
 //      FoV) is not visible;
 //   4. line of sight: rays from the sensor origin to the centre and the 8 corners of the shrunken
-//      box; a ray is blocked by a closer accepted shrunken box (exact ray–oriented-box slab test) or
-//      by an occupied 0.2 m voxel of the learner's own cloud (exact Amanatides–Woo traversal) before
-//      it enters the shrunken box; ground points and points inside the target's own unshrunken box
-//      grown by a margin do not occupy. Visible if at least one ray is unblocked;
+//      box; a ray is blocked by a closer accepted shrunken box (exact ray–oriented-box slab test)
+//      or by an occupied 0.2 m voxel of the learner's own cloud (exact Amanatides–Woo traversal)
+//      before it enters the shrunken box; ground points and points inside the target's own
+//      unshrunken box grown by a margin do not occupy. Visible if at least one ray is unblocked;
 //   5. non-occlusion: a box whose shrunken BEV footprint overlaps an accepted one is rejected;
 //   6. survivors keep their original (unshrunken) box: the result lists input indices.
 // Every rule can be switched off (ablations). A rejected box gets the first rule it fails, in the
@@ -52,7 +52,7 @@ struct FovFilterOptions {
 
   // --- the learner's sensor (set these from its LidarSpec: options_for_lidar) ----------------
   Eigen::Vector3d sensor_origin = Eigen::Vector3d::Zero();  // in the boxes'/cloud's frame, m
-  double range_m = 120.0;             // LiDAR range, m (LidarSpec::range_m)
+  double range_m = 120.0;                                   // LiDAR range, m (LidarSpec::range_m)
   double horizontal_fov_deg = 360.0;  // centred on +x of the sensor (LidarSpec)
   double mount_height_m = 1.9;        // sensor height above the ground, m (LidarSpec)
 
@@ -88,21 +88,21 @@ double mean_beam_gap_deg(const core::LidarSpec& lidar);
 
 enum class Verdict : std::uint8_t {
   kept,
-  out_of_range,   // step 3
-  not_visible,    // step 4: every ray blocked
-  overlapping,    // step 5
+  out_of_range,  // step 3
+  not_visible,   // step 4: every ray blocked
+  overlapping,   // step 5
 };
 std::string_view to_string(Verdict v);
 
 /// What happened to one input box.
 struct BoxVerdict {
   Verdict verdict = Verdict::kept;
-  double distance_m = 0;    // d_i, sensor origin to box centre
-  double shrink = 1;        // ε_i (1 when shrinking is off)
-  core::Box3D shrunken;     // \hat b_i
-  std::uint8_t rays_cast = 0;          // rays tested (stops at the first unblocked one)
-  std::uint8_t rays_blocked_box = 0;   // of those, blocked by a closer accepted box
-  std::uint8_t rays_blocked_point = 0; // of those, blocked by an occupied voxel
+  double distance_m = 0;                // d_i, sensor origin to box centre
+  double shrink = 1;                    // ε_i (1 when shrinking is off)
+  core::Box3D shrunken;                 // \hat b_i
+  std::uint8_t rays_cast = 0;           // rays tested (stops at the first unblocked one)
+  std::uint8_t rays_blocked_box = 0;    // of those, blocked by a closer accepted box
+  std::uint8_t rays_blocked_point = 0;  // of those, blocked by an occupied voxel
   /// The accepted box (input index) it overlaps (overlapping), or -1.
   std::int64_t overlaps_with = -1;
 };
@@ -117,8 +117,8 @@ struct FovFilterCounts {
 };
 
 struct FovFilterResult {
-  std::vector<std::size_t> kept;      // input indices of the survivors, ascending
-  std::vector<BoxVerdict> verdicts;   // one per input box, in input order
+  std::vector<std::size_t> kept;     // input indices of the survivors, ascending
+  std::vector<BoxVerdict> verdicts;  // one per input box, in input order
   FovFilterCounts counts;
   // Use of the cloud (0 when the line of sight on points is off).
   std::size_t points_used = 0;        // points that occupy a voxel

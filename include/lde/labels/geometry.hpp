@@ -35,7 +35,8 @@ struct PreparedBox {
   /// Inside or on the boundary.
   bool contains(const Eigen::Vector3d& p) const {
     const Eigen::Vector3d q = to_local(p);
-    return std::abs(q.x()) <= half.x() && std::abs(q.y()) <= half.y() && std::abs(q.z()) <= half.z();
+    return std::abs(q.x()) <= half.x() && std::abs(q.y()) <= half.y() &&
+           std::abs(q.z()) <= half.z();
   }
 
   /// False only if no point within `r` of `c` can be in the box (cheap, conservative).

@@ -5,11 +5,10 @@
 //
 // Storage: occupied voxels are grouped in bricks of 8×8×8 voxels (a 512-bit mask each) kept in an
 // open-addressing hash table keyed by the brick coordinates, so memory is proportional to the
-// occupied space, not to the scene extent (plus a dense one-bit-per-brick map over the points' extent
-// that lets a traversal skip empty bricks without hashing). The points of every brick are kept
-// (sorted by brick), so
-// a caller can ask which points make a voxel occupied (the filter's "the target's own points do not
-// occupy" rule) without rebuilding the occupancy per target.
+// occupied space, not to the scene extent (plus a dense one-bit-per-brick map over the points'
+// extent that lets a traversal skip empty bricks without hashing). The points of every brick are
+// kept (sorted by brick), so a caller can ask which points make a voxel occupied (the filter's "the
+// target's own points do not occupy" rule) without rebuilding the occupancy per target.
 
 #include <Eigen/Core>
 #include <algorithm>
@@ -23,8 +22,8 @@
 
 namespace lde::labels {
 
-/// Integer voxel coordinates: voxel (i, j, k) covers [i·s, (i+1)·s) × [j·s, (j+1)·s) × [k·s, (k+1)·s)
-/// for voxel size s, in the cloud's frame.
+/// Integer voxel coordinates: voxel (i, j, k) covers [i·s, (i+1)·s) × [j·s, (j+1)·s) × [k·s,
+/// (k+1)·s) for voxel size s, in the cloud's frame.
 struct VoxelKey {
   std::int32_t x = 0, y = 0, z = 0;
   bool operator==(const VoxelKey&) const = default;
@@ -160,56 +159,57 @@ class VoxelOccupancy {
     // an occupied brick the same Amanatides–Woo walk runs over its voxels, with the voxel
     // boundaries of the one global grid (so the voxels visited are exactly those of a voxel-level
     // traversal of the whole segment).
-    traverse_voxels(a, b, s * (1 << kBrickBits), [&](const VoxelKey& bk, double tb_in, double tb_out) {
-      if (tb_in >= t_limit) return false;
-      if (!brick_may_exist(bk.x, bk.y, bk.z)) return true;
-      const std::int64_t idx = find_brick(pack_brick(bk.x, bk.y, bk.z));
-      if (idx < 0) return true;
-      const std::uint64_t* mask = bricks_[idx].data();
-      const std::array<std::int32_t, 3> lo{bk.x << kBrickBits, bk.y << kBrickBits,
-                                           bk.z << kBrickBits};
-      const VoxelKey v0 = voxel_of(a + tb_in * d, s);
-      std::array<std::int32_t, 3> c{v0.x, v0.y, v0.z};
-      std::array<int, 3> step{};
-      std::array<double, 3> t_max{}, t_delta{};
-      for (int i = 0; i < 3; ++i) {
-        c[i] = std::clamp(c[i], lo[i], lo[i] + kBrickMask);  // the entry point lies on a face
-        if (d[i] > 0) {
-          step[i] = 1;
-          t_max[i] = ((c[i] + 1) * s - a[i]) / d[i];
-          t_delta[i] = s / d[i];
-        } else if (d[i] < 0) {
-          step[i] = -1;
-          t_max[i] = (c[i] * s - a[i]) / d[i];
-          t_delta[i] = -s / d[i];
-        } else {
-          t_max[i] = std::numeric_limits<double>::infinity();
-          t_delta[i] = t_max[i];
-        }
-      }
-      double t_in = tb_in;
-      while (true) {
-        const std::uint16_t local = static_cast<std::uint16_t>(
-            ((c[0] & kBrickMask) << 6) | ((c[1] & kBrickMask) << 3) | (c[2] & kBrickMask));
-        if ((mask[local >> 6] >> (local & 63)) & 1u) {
-          const VoxelKey k{c[0], c[1], c[2]};
-          if (blocks(k)) {
-            found = true;
-            if (hit) *hit = k;
-            if (t_hit) *t_hit = t_in;
-            return false;
+    traverse_voxels(
+        a, b, s * (1 << kBrickBits), [&](const VoxelKey& bk, double tb_in, double tb_out) {
+          if (tb_in >= t_limit) return false;
+          if (!brick_may_exist(bk.x, bk.y, bk.z)) return true;
+          const std::int64_t idx = find_brick(pack_brick(bk.x, bk.y, bk.z));
+          if (idx < 0) return true;
+          const std::uint64_t* mask = bricks_[idx].data();
+          const std::array<std::int32_t, 3> lo{bk.x << kBrickBits, bk.y << kBrickBits,
+                                               bk.z << kBrickBits};
+          const VoxelKey v0 = voxel_of(a + tb_in * d, s);
+          std::array<std::int32_t, 3> c{v0.x, v0.y, v0.z};
+          std::array<int, 3> step{};
+          std::array<double, 3> t_max{}, t_delta{};
+          for (int i = 0; i < 3; ++i) {
+            c[i] = std::clamp(c[i], lo[i], lo[i] + kBrickMask);  // the entry point lies on a face
+            if (d[i] > 0) {
+              step[i] = 1;
+              t_max[i] = ((c[i] + 1) * s - a[i]) / d[i];
+              t_delta[i] = s / d[i];
+            } else if (d[i] < 0) {
+              step[i] = -1;
+              t_max[i] = (c[i] * s - a[i]) / d[i];
+              t_delta[i] = -s / d[i];
+            } else {
+              t_max[i] = std::numeric_limits<double>::infinity();
+              t_delta[i] = t_max[i];
+            }
           }
-        }
-        int axis = t_max[1] < t_max[0] ? 1 : 0;
-        if (t_max[2] < t_max[axis]) axis = 2;
-        const double t_next = t_max[axis];
-        if (t_next >= tb_out || t_next >= t_limit) return tb_out < t_limit;
-        c[axis] += step[axis];
-        if (c[axis] < lo[axis] || c[axis] > lo[axis] + kBrickMask) return true;
-        t_in = t_next;
-        t_max[axis] += t_delta[axis];
-      }
-    });
+          double t_in = tb_in;
+          while (true) {
+            const std::uint16_t local = static_cast<std::uint16_t>(
+                ((c[0] & kBrickMask) << 6) | ((c[1] & kBrickMask) << 3) | (c[2] & kBrickMask));
+            if ((mask[local >> 6] >> (local & 63)) & 1u) {
+              const VoxelKey k{c[0], c[1], c[2]};
+              if (blocks(k)) {
+                found = true;
+                if (hit) *hit = k;
+                if (t_hit) *t_hit = t_in;
+                return false;
+              }
+            }
+            int axis = t_max[1] < t_max[0] ? 1 : 0;
+            if (t_max[2] < t_max[axis]) axis = 2;
+            const double t_next = t_max[axis];
+            if (t_next >= tb_out || t_next >= t_limit) return tb_out < t_limit;
+            c[axis] += step[axis];
+            if (c[axis] < lo[axis] || c[axis] > lo[axis] + kBrickMask) return true;
+            t_in = t_next;
+            t_max[axis] += t_delta[axis];
+          }
+        });
     return found;
   }
 
@@ -284,20 +284,20 @@ class VoxelOccupancy {
 
   OccupancyOptions options_;
   OccupancyStats stats_;
-  std::vector<Slot> slots_;                            // hash table, power-of-two size
-  std::vector<std::array<std::uint64_t, 8>> bricks_;   // 512-bit occupancy mask per brick
-  std::vector<std::uint64_t> brick_keys_;              // key of each brick (for rehashing)
-  std::vector<std::uint32_t> brick_begin_;             // CSR offsets into sorted_*, size bricks+1
-  std::vector<Eigen::Vector3f> sorted_points_;         // used points, grouped by brick
-  std::vector<std::uint16_t> sorted_local_;            // their voxel index within the brick
-  std::array<std::int64_t, 3> brick_lo_{};             // extent of the bricks (brick coordinates)
-  std::array<std::int64_t, 3> brick_dim_{};            // 0 when empty
-  std::vector<std::uint64_t> brick_bits_;              // dense existence bitmap over that extent
-  bool bitmap_ = false;                                // false: too large an extent, not built
-  std::vector<std::uint32_t> point_brick_;             // scratch: brick of each used point
-  std::vector<std::uint16_t> point_local_;             // scratch: its voxel within the brick
-  std::vector<Eigen::Vector3f> point_xyz_;             // scratch
-  std::vector<std::uint32_t> cursor_;                  // scratch
+  std::vector<Slot> slots_;                           // hash table, power-of-two size
+  std::vector<std::array<std::uint64_t, 8>> bricks_;  // 512-bit occupancy mask per brick
+  std::vector<std::uint64_t> brick_keys_;             // key of each brick (for rehashing)
+  std::vector<std::uint32_t> brick_begin_;            // CSR offsets into sorted_*, size bricks+1
+  std::vector<Eigen::Vector3f> sorted_points_;        // used points, grouped by brick
+  std::vector<std::uint16_t> sorted_local_;           // their voxel index within the brick
+  std::array<std::int64_t, 3> brick_lo_{};            // extent of the bricks (brick coordinates)
+  std::array<std::int64_t, 3> brick_dim_{};           // 0 when empty
+  std::vector<std::uint64_t> brick_bits_;             // dense existence bitmap over that extent
+  bool bitmap_ = false;                               // false: too large an extent, not built
+  std::vector<std::uint32_t> point_brick_;            // scratch: brick of each used point
+  std::vector<std::uint16_t> point_local_;            // scratch: its voxel within the brick
+  std::vector<Eigen::Vector3f> point_xyz_;            // scratch
+  std::vector<std::uint32_t> cursor_;                 // scratch
 };
 
 }  // namespace lde::labels
