@@ -27,6 +27,8 @@ find_program(LDE_CCACHE ccache)
 if(LDE_CCACHE)
   set(_lde_launcher ${CMAKE_COMMAND} -E env
       CCACHE_SLOPPINESS=pch_defines,time_macros,include_file_mtime,include_file_ctime
+      # Paths below the source tree hash as relative, so a fresh clone elsewhere (CI) hits the cache.
+      CCACHE_BASEDIR=${CMAKE_SOURCE_DIR}
       ${LDE_CCACHE})
   set(CMAKE_CXX_COMPILER_LAUNCHER ${_lde_launcher})
   message(STATUS "Using ccache: ${LDE_CCACHE}")

@@ -40,10 +40,15 @@ if(LDE_WITH_TORCH)
   endforeach()
 endif()
 
-# The CLI end to end (smoke tests): tests/cli/*.sh, each run with the lde binary as $1.
+# The CLI end to end (smoke tests): tests/cli/*.sh, each run with the lde binary as $1 and the
+# fixture root tests/data as $2.
 file(GLOB _cli_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.sh)
 foreach(t IN LISTS _cli_tests)
   get_filename_component(_name ${t} NAME_WE)
+  # nn_*.sh exercise the torch commands (train, detect, ...): only when they are built.
+  if(_name MATCHES "^nn_" AND NOT LDE_WITH_TORCH)
+    continue()
+  endif()
   add_test(NAME cli.${_name} COMMAND bash ${t} $<TARGET_FILE:lde> ${LDE_TEST_DATA_DIR})
   set_tests_properties(cli.${_name} PROPERTIES LABELS cli)
 endforeach()
