@@ -1,0 +1,315 @@
+// Training, checkpoints, resume and "learning works" on the tiny profile with hand-made frames:
+// clouds of points on the surfaces of vehicle boxes over a flat ground.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <numbers>
+#include <random>
+
+#include "lde/core/error.hpp"
+#include "lde/eval/ap.hpp"
+#include "lde/nn/checkpoint.hpp"
+#include "lde/nn/detector.hpp"
+#include "lde/nn/tensor.hpp"
+#include "lde/nn/train.hpp"
+
+namespace {
+
+using lde::core::Box3D;
+namespace fs = std::filesystem;
+
+const lde::core::BevRange kRange{-25.6, 25.6, -25.6, 25.6};
+
+lde::nn::DetectorConfig tiny() {
+  return lde::nn::load_config(fs::path(LDE_SOURCE_DIR) / "configs" / "profiles" / "tiny.yaml");
+}
+
+fs::path temp_dir(const std::string& name) {
+  const fs::path d = fs::temp_directory_path() / ("lde_test_nn_" + name + "_" + std::to_string(::getpid()));
+  fs::remove_all(d);
+  fs::create_directories(d);
+  return d;
+}
+
+// Points on the four sides and the top of a box, plus ground points, sensor at the origin 1.9 m up.
+lde::nn::TrainSample make_frame(unsigned seed, int cars) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> u(0, 1);
+  lde::nn::TrainSample s;
+  s.key = "synthetic/" + std::to_string(seed);
+  const double ground = -1.9;
+  for (double x = -25; x < 25; x += 0.9) {
+    for (double y = -25; y < 25; y += 0.9) {
+      s.cloud.push_back(float(x + 0.3 * u(rng)), float(y + 0.3 * u(rng)), float(ground + 0.02 * u(rng)), 0.2f);
+    }
+  }
+  int tries = 0;
+  while (static_cast<int>(s.boxes.size()) < cars && tries++ < 1000) {
+    Box3D b{-20 + 40 * u(rng), -20 + 40 * u(rng), 0, 4.2 + 0.5 * u(rng), 1.75 + 0.2 * u(rng),
+            1.4 + 0.2 * u(rng), -std::numbers::pi + 2 * std::numbers::pi * u(rng)};
+    b.z = ground + b.h / 2;
+    bool far = std::hypot(b.x, b.y) > 4;
+    for (const auto& o : s.boxes) far = far && std::hypot(b.x - o.x, b.y - o.y) > 9;
+    if (!far) continue;
+    s.boxes.push_back(b);
+    const double c = std::cos(b.yaw), sn = std::sin(b.yaw);
+    for (int i = 0; i < 500; ++i) {
+      // Local coordinates on the surface: a side (prob 0.8) or the top.
+      double lx, ly, lz;
+      const double r = u(rng);
+      if (r < 0.8) {
+        const int side = static_cast<int>(u(rng) * 4);
+        const double t = u(rng) - 0.5;
+        lz = (u(rng) - 0.5) * b.h;
+        if (side < 2) {
+          lx = (side == 0 ? 0.5 : -0.5) * b.l;
+          ly = t * b.w;
+        } else {
+          lx = t * b.l;
+          ly = (side == 2 ? 0.5 : -0.5) * b.w;
+        }
+      } else {
+        lx = (u(rng) - 0.5) * b.l;
+        ly = (u(rng) - 0.5) * b.w;
+        lz = 0.5 * b.h;
+      }
+      s.cloud.push_back(float(b.x + c * lx - sn * ly), float(b.y + sn * lx + c * ly),
+                        float(b.z + lz), 0.6f);
+    }
+  }
+  return s;
+}
+
+std::vector<lde::nn::TrainSample> frames(int n, unsigned seed0, int cars = 4) {
+  std::vector<lde::nn::TrainSample> v;
+  for (int i = 0; i < n; ++i) v.push_back(make_frame(seed0 + i, cars));
+  return v;
+}
+
+double ap_at(lde::nn::Detector& det, const std::vector<lde::nn::TrainSample>& samples, double iou) {
+  std::vector<lde::eval::EvalFrame> ev;
+  for (const auto& s : samples) {
+    lde::eval::EvalFrame f;
+    f.gt = s.boxes;
+    for (const auto& d : det.detect(s.cloud, kRange)) {
+      f.detections.push_back(d.box);
+      f.scores.push_back(d.score);
+    }
+    ev.push_back(std::move(f));
+  }
+  lde::eval::EvalOptions o;
+  o.iou_thresholds = {iou};
+  o.bands.clear();
+  const auto r = lde::eval::evaluate(ev, o);
+  return r.overall.thresholds.at(0).ap.value_or(0.0);
+}
+
+lde::nn::TrainRunOptions run_options(const fs::path& out, int epochs) {
+  lde::nn::TrainRunOptions o;
+  o.epochs = epochs;
+  o.out = out;
+  o.range = kRange;
+  o.show_progress = false;
+  return o;
+}
+
+TEST(Augment, MovesCloudAndBoxesTogether) {
+  auto s = make_frame(3, 2);
+  const auto before = s;
+  lde::nn::AugmentOptions o;
+  std::mt19937_64 rng(5);
+  lde::nn::augment(s, o, rng);
+  ASSERT_EQ(s.cloud.size(), before.cloud.size());
+  // Points that were inside a box are inside the transformed box (up to float rounding).
+  for (std::size_t bi = 0; bi < s.boxes.size(); ++bi) {
+    int inside_before = 0, inside_after = 0;
+    for (std::size_t i = 0; i < s.cloud.size(); ++i) {
+      inside_before += before.boxes[bi].scaled(1.01).contains(before.cloud.point(i).cast<double>());
+      inside_after += s.boxes[bi].scaled(1.01).contains(s.cloud.point(i).cast<double>());
+    }
+    EXPECT_GT(inside_before, 300);
+    EXPECT_EQ(inside_after, inside_before);
+    EXPECT_NE(s.boxes[bi].x, before.boxes[bi].x);
+    EXPECT_GE(s.boxes[bi].l / before.boxes[bi].l, 0.95 - 1e-9);
+    EXPECT_LE(s.boxes[bi].l / before.boxes[bi].l, 1.05 + 1e-9);
+  }
+}
+
+TEST(Training, LearningWorksTinyOverfitsToHighAp) {
+  lde::nn::set_torch_threads(0);
+  auto c = tiny();
+  c.train.augment.enabled = false;
+  c.train.batch_size = 2;
+  c.train.lr = 0.003;
+  c.train.checkpoint_every_steps = 1000;
+  const auto data = frames(4, 100);
+  const lde::nn::VectorSamples samples(data);
+  const fs::path dir = temp_dir("learn");
+  auto opt = run_options(dir / "model.pt", 90);
+  const auto r = lde::nn::train_detector(samples, c, opt);
+  ASSERT_EQ(r.losses.size(), 180u);
+  EXPECT_LT(r.losses.back(), 0.3 * r.losses.front());
+  lde::nn::Detector det = lde::nn::Detector::load(dir / "model.pt");
+  const double ap50 = ap_at(det, data, 0.5);
+  const double ap30 = ap_at(det, data, 0.3);
+  EXPECT_GE(ap50, 0.9) << "AP@0.3 " << ap30;
+  EXPECT_GE(ap30, ap50);
+  fs::remove_all(dir);
+}
+
+TEST(Training, CheckpointRoundTripGivesIdenticalOutputs) {
+  lde::nn::set_torch_threads(0);
+  auto c = tiny();
+  c.train.batch_size = 2;
+  const auto data = frames(2, 7);
+  const lde::nn::VectorSamples samples(data);
+  const fs::path dir = temp_dir("ckpt");
+  const auto r = lde::nn::train_detector(samples, c, run_options(dir / "m.pt", 2));
+  ASSERT_EQ(r.state.epoch, 2);
+  auto loaded = lde::nn::load_checkpoint(dir / "m.pt");
+  ASSERT_TRUE(loaded.state.has_value());
+  EXPECT_EQ(loaded.state->step, 2);
+  EXPECT_EQ(loaded.format_version, lde::nn::kCheckpointFormatVersion);
+  EXPECT_EQ(lde::nn::to_yaml(loaded.config), lde::nn::to_yaml(c));
+  // Save the loaded model again and reload: bit-identical outputs, BN statistics included.
+  lde::nn::save_checkpoint(dir / "m2.pt", loaded.model);
+  auto again = lde::nn::load_checkpoint(dir / "m2.pt");
+  EXPECT_FALSE(again.state.has_value());
+  const auto grid = lde::nn::pillar_grid(kRange, c);
+  std::vector<lde::nn::Pillars> p{lde::nn::pillarize(data[0].cloud, grid, c.pillar)};
+  const auto batch = lde::nn::collate(p);
+  torch::NoGradGuard ng;
+  const auto a = loaded.model->forward(batch);
+  const auto b = again.model->forward(batch);
+  EXPECT_TRUE(torch::equal(a.cls, b.cls));
+  EXPECT_TRUE(torch::equal(a.box, b.box));
+  EXPECT_TRUE(torch::equal(a.dir, b.dir));
+  // The BN running statistics moved away from their initial values during training.
+  EXPECT_GT(loaded.model->vfe->pfn_layers->at<lde::nn::PFNLayerImpl>(0).norm->running_mean.abs().sum().item<double>(), 0.0);
+  fs::remove_all(dir);
+}
+
+TEST(Training, ResumeContinuesWithTheSameLosses) {
+  lde::nn::set_torch_threads(1);
+  auto c = tiny();
+  c.train.batch_size = 2;
+  c.train.seed = 11;
+  c.train.augment.enabled = true;  // the augmentation draws must replay too
+  const auto data = frames(5, 40, 3);  // 3 steps per epoch (the last one a single frame)
+  const lde::nn::VectorSamples samples(data);
+  const fs::path dir = temp_dir("resume");
+  const auto full = lde::nn::train_detector(samples, c, run_options(dir / "full.pt", 3));
+  ASSERT_EQ(full.losses.size(), 9u);
+
+  auto first = run_options(dir / "part.pt", 3);
+  first.max_steps = 4;  // stops in the middle of epoch 2
+  const auto a = lde::nn::train_detector(samples, c, first);
+  EXPECT_TRUE(a.interrupted);
+  ASSERT_EQ(a.losses.size(), 4u);
+  auto second = run_options(dir / "part.pt", 3);
+  second.resume = true;
+  const auto b = lde::nn::train_detector(samples, c, second);
+  ASSERT_EQ(b.losses.size(), 5u);
+  EXPECT_FALSE(b.interrupted);
+  EXPECT_EQ(b.state.step, 9);
+  for (std::size_t i = 0; i < 4; ++i) EXPECT_DOUBLE_EQ(a.losses[i], full.losses[i]) << i;
+  for (std::size_t i = 0; i < 5; ++i) {
+    EXPECT_NEAR(b.losses[i], full.losses[4 + i], 1e-5 * std::abs(full.losses[4 + i])) << i;
+  }
+  // Resuming with another architecture is refused.
+  auto other = c;
+  other.pfn.out_channels = 8;
+  EXPECT_THROW((void)lde::nn::train_detector(samples, other, second), lde::DataError);
+  lde::nn::set_torch_threads(0);
+  fs::remove_all(dir);
+}
+
+TEST(Training, StopFlagSavesAndReturns) {
+  auto c = tiny();
+  const auto data = frames(4, 60, 2);
+  const lde::nn::VectorSamples samples(data);
+  const fs::path dir = temp_dir("stop");
+  std::atomic<bool> stop{false};
+  auto o = run_options(dir / "m.pt", 5);
+  o.stop = &stop;
+  o.on_step = [&](const lde::nn::StepReport& r) {
+    if (r.step == 1) stop.store(true);
+  };
+  const auto r = lde::nn::train_detector(samples, c, o);
+  EXPECT_TRUE(r.interrupted);
+  EXPECT_EQ(r.state.step, 1);
+  const auto ck = lde::nn::load_checkpoint(dir / "m.pt");
+  ASSERT_TRUE(ck.state.has_value());
+  EXPECT_EQ(ck.state->step, 1);
+  EXPECT_EQ(ck.state->step_in_epoch, 1);
+  fs::remove_all(dir);
+}
+
+TEST(Training, DivergenceKeepsTheLastGoodCheckpoint) {
+  auto c = tiny();
+  c.train.lr = 1e30;  // the first step blows the weights up
+  c.train.grad_clip_norm = 0;
+  c.train.checkpoint_every_steps = 1;
+  c.train.augment.enabled = false;
+  const auto data = frames(6, 80, 2);
+  const lde::nn::VectorSamples samples(data);
+  const fs::path dir = temp_dir("nan");
+  try {
+    (void)lde::nn::train_detector(samples, c, run_options(dir / "m.pt", 1));
+    ADD_FAILURE() << "no divergence error";
+  } catch (const lde::Error& e) {
+    EXPECT_NE(std::string(e.what()).find("diverged"), std::string::npos) << e.what();
+  }
+  const auto ck = lde::nn::load_checkpoint(dir / "m.pt");
+  ASSERT_TRUE(ck.state.has_value());
+  EXPECT_GE(ck.state->step, 1);
+  EXPECT_LT(ck.state->step, 3);
+  fs::remove_all(dir);
+}
+
+TEST(Checkpoint, CorruptTruncatedAndForeignFilesAreClearErrors) {
+  auto c = tiny();
+  const fs::path dir = temp_dir("corrupt");
+  lde::nn::PointPillars m(c);
+  lde::nn::save_checkpoint(dir / "good.pt", m);
+  EXPECT_NO_THROW((void)lde::nn::load_checkpoint(dir / "good.pt"));
+  EXPECT_THROW((void)lde::nn::load_checkpoint(dir / "missing.pt"), lde::IoError);
+  {
+    std::ofstream(dir / "garbage.pt") << "this is not a checkpoint";
+  }
+  EXPECT_THROW((void)lde::nn::load_checkpoint(dir / "garbage.pt"), lde::DataError);
+  {
+    std::ofstream(dir / "empty.pt");
+  }
+  EXPECT_THROW((void)lde::nn::load_checkpoint(dir / "empty.pt"), lde::DataError);
+  {
+    std::ifstream in(dir / "good.pt", std::ios::binary);
+    std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    std::ofstream(dir / "truncated.pt", std::ios::binary) << bytes.substr(0, bytes.size() / 2);
+  }
+  EXPECT_THROW((void)lde::nn::load_checkpoint(dir / "truncated.pt"), lde::DataError);
+  // A valid archive that is not an LDE checkpoint.
+  {
+    torch::serialize::OutputArchive ar;
+    ar.write("something", torch::ones({2}));
+    ar.save_to((dir / "foreign.pt").string());
+  }
+  EXPECT_THROW((void)lde::nn::load_checkpoint(dir / "foreign.pt"), lde::DataError);
+  // A checkpoint of another profile, asked for as tiny.
+  auto quick = lde::nn::load_config(fs::path(LDE_SOURCE_DIR) / "configs" / "profiles" / "quick.yaml");
+  try {
+    (void)lde::nn::load_checkpoint(dir / "good.pt", &quick);
+    ADD_FAILURE() << "no error for another profile";
+  } catch (const lde::DataError& e) {
+    EXPECT_EQ(e.field(), "lde_config");
+    EXPECT_NE(std::string(e.what()).find("quick"), std::string::npos) << e.what();
+  }
+  // No training state: not resumable, and no optimizer state to load.
+  torch::optim::Adam adam(m->parameters());
+  EXPECT_THROW(lde::nn::load_optimizer_state(dir / "good.pt", adam), lde::DataError);
+  fs::remove_all(dir);
+}
+
+}  // namespace
