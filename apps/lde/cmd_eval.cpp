@@ -23,6 +23,7 @@ struct EvalArgs {
   std::string data;
   std::string format;
   std::string split = "test";
+  std::size_t limit = 0;  // first N frames of the split (0: all)
   int min_points = 1;  // DESIGN §11
   std::string visible_to = "learner";
   bool per_frame_sort = false;  // DESIGN §11: global sort by default
@@ -73,6 +74,7 @@ int run(const EvalArgs& a) {
     opt.range = dataset->info().bev_range;
     range = opt.range;
     indices = dataset->split(a.split);
+    if (a.limit > 0 && indices.size() > a.limit) indices.resize(a.limit);
     gt_source = a.data + " (split " + a.split + ")";
     gt = lde::cli::ground_truth_set(*dataset, indices, opt, {{"data", a.data}, {"split", a.split}});
     gt_protocol["source"] = a.data;
@@ -156,7 +158,10 @@ lde::cli::Register reg{
                  "With --data: points counted in the learner's scan or in any agent's (OpenCOOD)")
               ->capture_default_str()
               ->check(CLI::IsMember({"learner", "any"}));
-      for (auto* o : {fmt, split, k, vis}) o->excludes(gt);
+      auto* limit = app.add_option("--limit", a->limit,
+                                   "With --data: only the first N frames of the split (0: all)")
+                        ->capture_default_str();
+      for (auto* o : {fmt, split, k, vis, limit}) o->excludes(gt);
       app.add_flag("--per-frame-sort", a->per_frame_sort,
                    "Rank detections frame by frame as OpenCOOD's original eval_utils (default: "
                    "global sort)");

@@ -15,6 +15,7 @@ struct GtArgs {
   std::string data;
   std::string format;
   std::string split = "test";
+  std::size_t limit = 0;  // first N frames of the split (0: all)
   int min_points = 1;  // DESIGN §11: >= 1 point in the learner's own scan
   std::string visible_to = "learner";
   std::string out;
@@ -38,6 +39,8 @@ lde::cli::Register reg{
                      "as OpenCOOD)")
           ->capture_default_str()
           ->check(CLI::IsMember({"learner", "any"}));
+      app.add_option("--limit", a->limit, "Only the first N frames of the split (0: all)")
+          ->capture_default_str();
       app.add_option("--out", a->out, "Output JSON file")->required();
       return [a] {
         lde::data::OpenOptions open;
@@ -47,7 +50,8 @@ lde::cli::Register reg{
         opt.min_points = a->min_points;
         opt.visible_to = lde::eval::visible_to_from_string(a->visible_to);
         opt.range = dataset->info().bev_range;
-        const auto indices = dataset->split(a->split);
+        auto indices = dataset->split(a->split);
+        if (a->limit > 0 && indices.size() > a->limit) indices.resize(a->limit);
         const auto set = lde::cli::ground_truth_set(
             *dataset, indices, opt,
             {{"data", a->data}, {"split", a->split}, {"domain", dataset->info().domain}});
