@@ -162,7 +162,9 @@ class MapReader {
   }
   YAML::Node child(const std::string& key) {
     seen_.insert(key);
-    return node_ ? node_[key] : YAML::Node();
+    // An absent parent has absent children: YAML::Node() would be a defined null node, which the
+    // child's reader would reject as "must be a map".
+    return node_ ? node_[key] : YAML::Node(YAML::NodeType::Undefined);
   }
   std::string full(const std::string& key) const { return prefix_.empty() ? key : prefix_ + "." + key; }
 
