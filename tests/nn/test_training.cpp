@@ -151,7 +151,29 @@ TEST(Training, LearningWorksTinyOverfitsToHighAp) {
   const auto r = lde::nn::train_detector(samples, c, opt);
   ASSERT_EQ(r.losses.size(), 180u);
   EXPECT_LT(r.losses.back(), 0.3 * r.losses.front());
-  lde::nn::Detector det = lde::nn::Detector::load(dir / "model.pt");
+  // BN running statistics move with momentum 0.01 (OpenPCDet): after only 180 steps they still
+  // carry ~16 % of their initial values, so recompute them as an exact average over the training
+  // frames (AdaBN-style, no gradients) before evaluating in eval mode.
+  auto loaded = lde::nn::load_checkpoint(dir / "model.pt");
+  {
+    torch::NoGradGuard ng;
+    for (auto& m : loaded.model->modules(/*include_self=*/false)) {
+      if (auto* bn1 = m->as<torch::nn::BatchNorm1dImpl>()) {
+        bn1->options.momentum(c10::nullopt);
+        bn1->reset_running_stats();
+      } else if (auto* bn2 = m->as<torch::nn::BatchNorm2dImpl>()) {
+        bn2->options.momentum(c10::nullopt);
+        bn2->reset_running_stats();
+      }
+    }
+    loaded.model->train();
+    const auto grid = lde::nn::pillar_grid(kRange, c);
+    for (const auto& s : data) {
+      std::vector<lde::nn::Pillars> p{lde::nn::pillarize(s.cloud, grid, c.pillar)};
+      (void)loaded.model->forward(lde::nn::collate(p));
+    }
+  }
+  lde::nn::Detector det(loaded.model);
   const double ap50 = ap_at(det, data, 0.5);
   const double ap30 = ap_at(det, data, 0.3);
   EXPECT_GE(ap50, 0.9) << "AP@0.3 " << ap30;
