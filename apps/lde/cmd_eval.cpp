@@ -3,10 +3,12 @@
 // the visibility rule of DESIGN §11).
 #include <CLI/CLI.hpp>
 #include <cstdio>
+#include <fmt/format.h>
 #include <optional>
 
 #include "command.hpp"
 #include "eval_inputs.hpp"
+#include "lde/comm/record.hpp"
 #include "lde/core/error.hpp"
 #include "lde/data/open.hpp"
 #include "lde/eval/report.hpp"
@@ -111,6 +113,27 @@ int run(const EvalArgs& a) {
         stats.frames_without_predictions, stats.dropped_out_of_range, stats.ignored_other_class);
   }
 
+  // What went over the air, when the predictions come from `lde detect --cp-model --share P`.
+  std::vector<json> records;
+  for (const auto& f : pred.frames) {
+    if (const auto it = f.extra.find("sharing"); it != f.extra.end()) records.push_back(*it);
+  }
+  const json sharing = lde::comm::summarize_records(records, pred_source);
+  if (!sharing.is_null()) {
+    const auto ratio = sharing["utility_ratio"];
+    std::printf(
+        "sharing %s, T = %s ms, %zu frames, %.2f CAVs/frame: %.0f bytes/frame (+%.0f request), "
+        "%.1f cells/frame, latency %.2f ms mean / %.2f max, %zu frames over T, utility captured "
+        "%s of available\n",
+        sharing["policy"].get<std::string>().c_str(),
+        sharing["budget_ms"].is_null() ? "inf" : fmt::format("{:g}", sharing["budget_ms"].get<double>()).c_str(),
+        sharing["frames"].get<std::size_t>(), sharing["cavs_per_frame"].get<double>(),
+        sharing["packet_bytes"].get<double>(), sharing["request_bytes"].get<double>(),
+        sharing["cells_sent"].get<double>(), sharing["latency_ms"].get<double>(),
+        sharing["max_latency_ms"].get<double>(), sharing["frames_over_budget"].get<std::size_t>(),
+        ratio.is_null() ? "n/a" : fmt::format("{:.1f}%", 100.0 * ratio.get<double>()).c_str());
+  }
+
   if (!a.json_out.empty()) {
     ordered_json protocol;
     protocol["class"] = pairing.cls;
@@ -125,6 +148,7 @@ int run(const EvalArgs& a) {
                    {"frames_without_predictions", stats.frames_without_predictions},
                    {"dropped_out_of_range", stats.dropped_out_of_range},
                    {"ignored_other_class", stats.ignored_other_class}};
+    if (!sharing.is_null()) j["sharing"] = sharing;
     lde::io::write_file_atomic(a.json_out, j.dump(1) + "\n");
   }
   return 0;

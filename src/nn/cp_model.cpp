@@ -7,6 +7,7 @@
 #include "lde/core/log.hpp"
 #include "lde/core/progress.hpp"
 #include "lde/io/atomic_file.hpp"
+#include "lde/nn/cp_sharing.hpp"
 #include "lde/nn/pillars.hpp"
 
 namespace lde::nn {
@@ -367,7 +368,7 @@ std::vector<DetectedBox> CpDetector::detect(const core::Frame& frame, const core
   torch::NoGradGuard no_grad;
   model_->eval();
   const std::vector<CpInput> in{cp_input(frame)};
-  const auto maps = model_->encode(in, range, /*with_utility=*/static_cast<bool>(hook));
+  auto maps = model_->encode(in, range, /*with_utility=*/static_cast<bool>(hook));
   std::vector<torch::Tensor> keep;
   if (hook) keep.push_back(hook(frame, maps[0]));
   const HeadOutput out = model_->fuse(maps, keep);
@@ -405,27 +406,46 @@ io::FrameDetections to_frame(const core::Frame& frame, const std::vector<Detecte
 
 }  // namespace
 
-io::DetectionSet detect_frames_cp(CpDetector& detector, const core::Dataset& dataset,
-                                  const std::vector<std::size_t>& indices, const SharingHook& hook,
-                                  bool show_progress) {
+namespace {
+
+io::DetectionSet detect_frames_cp_impl(CpDetector& detector, const core::Dataset& dataset,
+                                       const std::vector<std::size_t>& indices, const SharingHook& hook,
+                                       FeatureSharing* sharing, bool show_progress) {
   const core::BevRange range = dataset.info().bev_range;
   io::DetectionSet set = detections_skeleton(range);
   set.extra["detector"] = {{"model", "cp-attention-fusion"}, {"profile", detector.config().name}};
-  set.extra["share"] = hook ? "hook" : "all";
+  set.extra["share"] = sharing ? sharing->sharing().policy : hook ? "hook" : "all";
+  if (sharing) set.extra["sharing"] = sharing->options_json();
   Progress progress("detect cp", indices.size(),
                     ProgressOptions{show_progress ? ProgressOptions::Mode::automatic
                                                   : ProgressOptions::Mode::silent});
   std::size_t agents = 0;
+  const SharingHook planner = sharing ? sharing->hook() : hook;
   for (std::size_t i : indices) {
     const core::Frame frame = dataset.frame(i);
     agents += frame.agents.size();
-    set.frames.push_back(to_frame(frame, detector.detect(frame, range, hook)));
+    set.frames.push_back(to_frame(frame, detector.detect(frame, range, planner)));
+    if (sharing) set.frames.back().extra["sharing"] = sharing->last_record();
     progress.advance();
   }
   progress.finish();
   log().info("cp detection: {} frames, {:.2f} agents per frame", indices.size(),
              indices.empty() ? 0.0 : static_cast<double>(agents) / indices.size());
   return set;
+}
+
+}  // namespace
+
+io::DetectionSet detect_frames_cp(CpDetector& detector, const core::Dataset& dataset,
+                                  const std::vector<std::size_t>& indices, const SharingHook& hook,
+                                  bool show_progress) {
+  return detect_frames_cp_impl(detector, dataset, indices, hook, nullptr, show_progress);
+}
+
+io::DetectionSet detect_frames_cp(CpDetector& detector, const core::Dataset& dataset,
+                                  const std::vector<std::size_t>& indices, FeatureSharing& sharing,
+                                  bool show_progress) {
+  return detect_frames_cp_impl(detector, dataset, indices, nullptr, &sharing, show_progress);
 }
 
 std::vector<DetectedBox> late_fusion(const std::vector<std::vector<DetectedBox>>& per_agent,

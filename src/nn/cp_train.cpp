@@ -304,7 +304,11 @@ TrainResult train_cp(const core::Dataset& dataset, const std::string& split,
                                       epoch + 1, o.epochs, loss_v, rep.cls, rep.box, rep.dir));
       progress.advance();
 
-      const bool stop_now = (o.stop && o.stop->load()) || (o.max_steps > 0 && state.step >= o.max_steps);
+      const double elapsed_s =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+      const bool stop_now = (o.stop && o.stop->load()) ||
+                            (o.max_steps > 0 && state.step >= o.max_steps) ||
+                            (o.max_seconds > 0 && elapsed_s >= o.max_seconds);
       if (stop_now && s + 1 < steps_per_epoch) {
         if (next.valid()) next.wait();
         save(state);
@@ -326,7 +330,10 @@ TrainResult train_cp(const core::Dataset& dataset, const std::string& split,
     log().info("CP epoch {}/{}: mean loss {:.4f} over {} steps, {:.2f} agents per frame", epoch + 1,
                o.epochs, epoch_steps ? epoch_loss / epoch_steps : 0.0, epoch_steps,
                epoch_steps ? static_cast<double>(epoch_agents) / static_cast<double>(std::min<std::size_t>(n, epoch_steps * bs)) : 0.0);
-    if ((o.stop && o.stop->load()) || (o.max_steps > 0 && state.step >= o.max_steps)) {
+    const double elapsed_s =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+    if ((o.stop && o.stop->load()) || (o.max_steps > 0 && state.step >= o.max_steps) ||
+        (o.max_seconds > 0 && elapsed_s >= o.max_seconds)) {
       result.interrupted = state.epoch < o.epochs;
       break;
     }

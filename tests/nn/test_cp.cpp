@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <limits>
 #include <fstream>
 #include <random>
 
@@ -11,6 +12,7 @@
 #include "lde/nn/checkpoint.hpp"
 #include "lde/nn/config.hpp"
 #include "lde/nn/cp_model.hpp"
+#include "lde/nn/cp_sharing.hpp"
 #include "lde/nn/cp_train.hpp"
 #include "lde/nn/tensor.hpp"
 
@@ -370,3 +372,105 @@ TEST(CpTrain, PartialSharingRunSavesResumesAndDetects) {
 }
 
 }  // namespace
+
+// ---------------------------------------------------------------------------------------------
+// The feature-sharing planner between encode() and fuse() (lde/nn/cp_sharing.hpp).
+
+namespace {
+
+nn::FeatureSharing planner(const std::string& policy, double budget_ms,
+                           comm::FeatureDtype dtype = comm::FeatureDtype::fp32) {
+  comm::SharingOptions so;
+  so.policy = policy;
+  so.budget_ms = budget_ms;
+  so.dtype = dtype;
+  return nn::FeatureSharing(so, comm::ChannelOptions{});
+}
+
+}  // namespace
+
+TEST(CpSharing, ZeroBudgetSendsNothingAndEqualsTheLearnerAlone) {
+  torch::manual_seed(4);
+  nn::CpDetector det(CooperativeModel(tiny(), active_fusion()));
+  const auto f = make_frame(5, 3);
+  auto sharing = planner("greedy", 0.0);
+  torch::NoGradGuard ng;
+  auto encoded = det.model()->encode({nn::cp_input(f)}, kRange);
+  AgentMaps& maps = encoded[0];
+  const torch::Tensor keep = sharing(f, maps);
+  ASSERT_EQ(keep.sizes(), maps.valid.sizes());
+  EXPECT_TRUE(keep[0].all().item<bool>());
+  EXPECT_EQ(keep.slice(0, 1).sum().item<std::int64_t>(), 0);
+  const auto& rec = sharing.last_record();
+  EXPECT_EQ(rec["policy"], "greedy");
+  EXPECT_EQ(rec["cells_sent"].get<int>(), 0);
+  EXPECT_EQ(rec["packet_bytes"].get<int>(), 0);
+  ASSERT_EQ(rec["cavs"].size(), 2u);
+  EXPECT_EQ(rec["cavs"][0]["agent"].get<int>(), 11);
+  EXPECT_GT(rec["cavs"][0]["rate_mbps"].get<double>(), 0.0);
+  // Detecting through the planner = detecting the learner alone.
+  core::Frame alone = f;
+  alone.agents.resize(1);
+  const auto a = det.detect(f, kRange, sharing.hook());
+  const auto b = det.detect(alone, kRange);
+  ASSERT_EQ(a.size(), b.size());
+  for (std::size_t i = 0; i < a.size(); ++i) EXPECT_NEAR(a[i].score, b[i].score, 1e-5);
+}
+
+TEST(CpSharing, FullSendsEveryPositiveGapCellOnceAndFp32IsExact) {
+  torch::manual_seed(4);
+  nn::CpDetector det(CooperativeModel(tiny(), active_fusion()));
+  const auto f = make_frame(6, 3);
+  auto sharing = planner("full", std::numeric_limits<double>::infinity());
+  torch::NoGradGuard ng;
+  auto encoded = det.model()->encode({nn::cp_input(f)}, kRange);
+  AgentMaps& maps = encoded[0];
+  const torch::Tensor original = maps.features.clone();
+  const torch::Tensor keep = sharing(f, maps);
+  // Each grid cell from at most one CAV; only where the CAV covers the learner's grid.
+  EXPECT_LE(keep.slice(0, 1).to(torch::kInt).sum(0).max().item<int>(), 1);
+  EXPECT_FALSE(keep.slice(0, 1).logical_and(maps.valid.slice(0, 1).logical_not()).any().item<bool>());
+  EXPECT_GT(keep.slice(0, 1).sum().item<std::int64_t>(), 0);
+  // What the learner holds: the CAV's features where kept (exactly, fp32), zeros elsewhere.
+  const auto k = keep.unsqueeze(1).to(torch::kFloat32);
+  EXPECT_EQ(max_diff(maps.features.slice(0, 1), (original * k).slice(0, 1)), 0.0f);
+  EXPECT_EQ(max_diff(maps.features[0], original[0]), 0.0f);
+  const auto& rec = sharing.last_record();
+  EXPECT_TRUE(rec["budget_ms"].is_null());
+  EXPECT_NEAR(rec["utility_captured"].get<double>(), rec["utility_available"].get<double>(), 1e-9);
+  EXPECT_GT(rec["packet_bytes"].get<double>(), 0.0);
+}
+
+TEST(CpSharing, Fp16FeaturesAreRoundedOnTheWire) {
+  torch::manual_seed(4);
+  nn::CpDetector det(CooperativeModel(tiny(), active_fusion()));
+  const auto f = make_frame(6, 2);
+  auto sharing = planner("full", std::numeric_limits<double>::infinity(), comm::FeatureDtype::fp16);
+  torch::NoGradGuard ng;
+  auto encoded = det.model()->encode({nn::cp_input(f)}, kRange);
+  AgentMaps& maps = encoded[0];
+  const torch::Tensor original = maps.features.clone();
+  const torch::Tensor keep = sharing(f, maps);
+  const auto k = keep.unsqueeze(1).to(torch::kFloat32);
+  const auto expected = (original * k).slice(0, 1);
+  const auto got = maps.features.slice(0, 1);
+  const float err = max_diff(got, expected);
+  EXPECT_GT(err, 0.0f);  // rounded...
+  EXPECT_LE(err, 1e-3f * std::max(1.0f, original.abs().max().item<float>()));  // ...to fp16
+}
+
+TEST(CpSharing, DetectFramesRecordsEveryFrame) {
+  torch::manual_seed(4);
+  nn::CpDetector det(CooperativeModel(tiny(), active_fusion()));
+  SyntheticDataset ds(3);
+  auto sharing = planner("where2comm", 100.0);
+  const auto set = nn::detect_frames_cp(det, ds, {0, 1, 2}, sharing, false);
+  ASSERT_EQ(set.frames.size(), 3u);
+  EXPECT_EQ(set.extra["share"], "where2comm");
+  EXPECT_EQ(set.extra["sharing"]["budget_ms"].get<double>(), 100.0);
+  for (const auto& fr : set.frames) {
+    ASSERT_TRUE(fr.extra.contains("sharing"));
+    EXPECT_LE(fr.extra["sharing"]["latency_ms"].get<double>(), 100.0);
+    EXPECT_EQ(fr.extra["sharing"]["cavs"].size(), 1u);
+  }
+}

@@ -1,14 +1,23 @@
-// lde detect: run a trained PointPillars on a dataset split and write detections JSON
-// (include/lde/io/detections.hpp). Also installs the model predictor of `lde eval --model`.
+// lde detect: run a trained PointPillars (--model) or collaborative-perception model (--cp-model)
+// on a dataset split and write detections JSON (include/lde/io/detections.hpp). With a CP model
+// the CAVs share features through the planner (--share, --budget-ms; DESIGN §8) and every frame
+// records what went over the air; `--share late` fuses the single-agent detections instead.
+// Also installs the model predictor of `lde eval --model`.
 #include <CLI/CLI.hpp>
+#include <cmath>
 #include <cstdio>
+#include <limits>
 
 #include "../command.hpp"
 #include "../predict_hook.hpp"
+#include "lde/comm/packet.hpp"
+#include "lde/comm/record.hpp"
 #include "lde/core/error.hpp"
 #include "lde/core/log.hpp"
 #include "lde/data/open.hpp"
 #include "lde/io/detections.hpp"
+#include "lde/nn/cp_model.hpp"
+#include "lde/nn/cp_sharing.hpp"
 #include "lde/nn/detector.hpp"
 #include "lde/nn/tensor.hpp"
 
@@ -16,6 +25,15 @@ namespace {
 
 struct DetectArgs {
   std::string model;
+  std::string cp_model;
+  std::string share;
+  std::string budget_ms = "300";
+  int cell = 4;
+  std::string wire_dtype = "fp32";
+  std::uint64_t share_seed = 0;
+  std::uint64_t fading_seed = 0;
+  bool no_fading = false;
+  bool count_requests = false;
   std::string data;
   std::string format;
   std::string split = "test";
@@ -25,11 +43,49 @@ struct DetectArgs {
   std::string device = "cpu";
 };
 
+double parse_budget(const std::string& s) {
+  if (s == "inf" || s == "none") return std::numeric_limits<double>::infinity();
+  std::size_t used = 0;
+  double v = 0;
+  try {
+    v = std::stod(s, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (used != s.size() || !(v >= 0) || !std::isfinite(v)) {
+    throw lde::UsageError("--budget-ms: '" + s + "' is not a latency in ms >= 0 or 'inf'");
+  }
+  return v;
+}
+
+std::size_t count_boxes(const lde::io::DetectionSet& set) {
+  std::size_t n = 0;
+  for (const auto& f : set.frames) n += f.boxes.size();
+  return n;
+}
+
 lde::cli::Register reg{
-    "detect", "Run a trained PointPillars on a dataset split and write detections JSON",
+    "detect", "Run a trained PointPillars or CP model on a dataset split and write detections JSON",
     [](CLI::App& app) {
       auto a = std::make_shared<DetectArgs>();
-      app.add_option("--model", a->model, "Checkpoint written by lde train")->required();
+      app.add_option("--model", a->model, "Single-agent checkpoint written by lde train (also --share late)");
+      app.add_option("--cp-model", a->cp_model, "CP checkpoint written by lde train-cp");
+      app.add_option("--share", a->share,
+                     "With --cp-model: all, greedy, random, where2comm, full; late (needs --model)")
+          ->check(CLI::IsMember({"all", "greedy", "random", "where2comm", "full", "late"}));
+      app.add_option("--budget-ms", a->budget_ms, "Latency budget T in ms for greedy/random/where2comm, or inf")
+          ->capture_default_str();
+      app.add_option("--cell", a->cell, "Sharing cell edge a_h = a_w in output grids")
+          ->capture_default_str()
+          ->check(CLI::PositiveNumber);
+      app.add_option("--wire-dtype", a->wire_dtype, "Feature dtype on the wire: fp32, fp16")
+          ->capture_default_str()
+          ->check(CLI::IsMember({"fp32", "fp16"}));
+      app.add_option("--share-seed", a->share_seed, "Seed of the random policy")->capture_default_str();
+      app.add_option("--fading-seed", a->fading_seed, "Seed of the Rayleigh fading")->capture_default_str();
+      app.add_flag("--no-fading", a->no_fading, "|h|^2 = 1 instead of Rayleigh fading");
+      app.add_flag("--count-requests", a->count_requests,
+                   "Charge the learner's request packets against the budget too");
       app.add_option("--data", a->data, "Dataset: a directory or sim:PRESET[:SEED]")->required();
       app.add_option("--format", a->format, "Force a dataset reader; default: auto-detect");
       app.add_option("--split", a->split, "Split: train (= adaptation), val, test, all")->capture_default_str();
@@ -40,6 +96,14 @@ lde::cli::Register reg{
           ->check(CLI::NonNegativeNumber);
       app.add_option("--device", a->device, "cpu, cuda, cuda:N")->capture_default_str();
       return [a] {
+        const bool late = a->share == "late";
+        if (late && a->model.empty()) throw lde::UsageError("--share late needs --model (the single-agent detector)");
+        if (!late && a->model.empty() == a->cp_model.empty()) {
+          throw lde::UsageError("give exactly one of --model and --cp-model");
+        }
+        if (!a->share.empty() && !late && a->cp_model.empty()) {
+          throw lde::UsageError("--share " + a->share + " needs --cp-model");
+        }
         lde::nn::set_torch_threads(a->threads);
         const torch::Device device = lde::nn::parse_device(a->device);
         lde::data::OpenOptions open;
@@ -47,15 +111,53 @@ lde::cli::Register reg{
         const auto dataset = lde::data::open_dataset(a->data, open);
         auto indices = dataset->split(a->split);
         if (a->limit > 0 && indices.size() > a->limit) indices.resize(a->limit);
-        lde::nn::Detector detector = lde::nn::Detector::load(a->model, device);
-        lde::io::DetectionSet set = lde::nn::detect_frames(detector, *dataset, indices);
-        set.extra["detector"]["checkpoint"] = a->model;
+
+        lde::io::DetectionSet set;
+        if (late) {
+          lde::nn::Detector detector = lde::nn::Detector::load(a->model, device);
+          set = lde::nn::detect_frames_late(detector, *dataset, indices);
+          set.extra["detector"]["checkpoint"] = a->model;
+        } else if (!a->model.empty()) {
+          lde::nn::Detector detector = lde::nn::Detector::load(a->model, device);
+          set = lde::nn::detect_frames(detector, *dataset, indices);
+          set.extra["detector"]["checkpoint"] = a->model;
+        } else {
+          lde::nn::CpDetector detector = lde::nn::CpDetector::load(a->cp_model, device);
+          const std::string share = a->share.empty() ? "all" : a->share;
+          if (share == "all") {
+            set = lde::nn::detect_frames_cp(detector, *dataset, indices);
+          } else {
+            lde::comm::SharingOptions so;
+            so.policy = share;
+            so.budget_ms = share == "full" ? std::numeric_limits<double>::infinity() : parse_budget(a->budget_ms);
+            so.cell_h = so.cell_w = a->cell;
+            so.dtype = lde::comm::feature_dtype_from_string(a->wire_dtype);
+            so.seed = a->share_seed;
+            so.count_requests_in_budget = a->count_requests;
+            lde::comm::ChannelOptions co;
+            co.seed = a->fading_seed;
+            co.rayleigh_fading = !a->no_fading;
+            lde::nn::FeatureSharing sharing(so, co);
+            set = lde::nn::detect_frames_cp(detector, *dataset, indices, sharing);
+            std::vector<nlohmann::json> records;
+            for (const auto& f : set.frames) records.push_back(f.extra.at("sharing"));
+            const nlohmann::json sum = lde::comm::summarize_records(records, a->out);
+            if (!sum.is_null()) {
+              std::printf("sharing %s, T = %s ms: %.0f bytes/frame, %.1f cells/frame, latency %.2f ms mean "
+                          "(max %.2f), utility captured %.1f%% of available\n",
+                          share.c_str(), so.budget_ms == std::numeric_limits<double>::infinity() ? "inf" : a->budget_ms.c_str(),
+                          sum["packet_bytes"].get<double>(), sum["cells_sent"].get<double>(),
+                          sum["latency_ms"].get<double>(), sum["max_latency_ms"].get<double>(),
+                          sum["utility_ratio"].is_null() ? 100.0 : 100.0 * sum["utility_ratio"].get<double>());
+            }
+          }
+          set.extra["detector"]["checkpoint"] = a->cp_model;
+        }
         set.extra["data"] = a->data;
         set.extra["split"] = a->split;
         lde::io::write_detections(set, a->out);
-        std::size_t n = 0;
-        for (const auto& f : set.frames) n += f.boxes.size();
-        std::printf("wrote %zu detections in %zu frames to %s\n", n, set.frames.size(), a->out.c_str());
+        std::printf("wrote %zu detections in %zu frames to %s\n", count_boxes(set), set.frames.size(),
+                    a->out.c_str());
         return 0;
       };
     }};
@@ -64,8 +166,14 @@ lde::cli::Register reg{
 const bool kPredictorInstalled = [] {
   lde::cli::model_predictor() = [](const lde::cli::PredictArgs& args) {
     lde::nn::set_torch_threads(0);
-    lde::nn::Detector detector = lde::nn::Detector::load(args.model, torch::kCPU);
-    lde::io::DetectionSet set = lde::nn::detect_frames(detector, *args.dataset, args.frames);
+    lde::io::DetectionSet set;
+    if (lde::nn::checkpoint_kind(args.model) == "lde-cp") {  // a CP model: every agent shares all
+      lde::nn::CpDetector detector = lde::nn::CpDetector::load(args.model, torch::kCPU);
+      set = lde::nn::detect_frames_cp(detector, *args.dataset, args.frames);
+    } else {
+      lde::nn::Detector detector = lde::nn::Detector::load(args.model, torch::kCPU);
+      set = lde::nn::detect_frames(detector, *args.dataset, args.frames);
+    }
     set.extra["detector"]["checkpoint"] = args.model;
     return set;
   };

@@ -38,6 +38,7 @@ struct TrainCpArgs {
   std::optional<int> batch_size;
   std::optional<double> lr;
   std::int64_t max_steps = 0;
+  double max_minutes = 0;
   std::string visible_to = "any";
   int min_points = 1;
   lde::nn::CpTrainOptions cp;
@@ -74,6 +75,10 @@ lde::cli::Register reg{
       app.add_option("--lr", a->lr, "Override the profile's train.lr");
       app.add_option("--max-steps", a->max_steps, "Stop (with a checkpoint) after this global step (0: none)")
           ->capture_default_str();
+      app.add_option("--max-minutes", a->max_minutes,
+                     "Stop (with a checkpoint) after this wall time; --resume continues (0: none)")
+          ->capture_default_str()
+          ->check(CLI::NonNegativeNumber);
       app.add_option("--visible-to", a->visible_to,
                      "Ground truth: objects seen by the learner or by any agent")
           ->check(CLI::IsMember({"learner", "any"}))
@@ -120,6 +125,7 @@ lde::cli::Register reg{
         run.resume = a->resume;
         run.device = device;
         run.max_steps = a->max_steps;
+        run.max_seconds = a->max_minutes * 60.0;
         run.stop = &g_stop;
         g_stop.store(false);
         auto previous = std::signal(SIGINT, on_sigint_cp);

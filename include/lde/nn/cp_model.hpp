@@ -126,8 +126,9 @@ std::string checkpoint_kind(const std::filesystem::path& path);
 // Inference
 
 /// Chooses the keep masks S_i of a frame from its maps (N×H'×W' bool, row 0 ignored); the
-/// feature-sharing planner plugs in here. Null = share everything (`--share all`).
-using SharingHook = std::function<torch::Tensor(const core::Frame& frame, const AgentMaps& maps)>;
+/// feature-sharing planner plugs in here (lde/nn/cp_sharing.hpp). It may replace the CAVs'
+/// features by what went over the wire (e.g. fp16-decoded). Null = share everything (`--share all`).
+using SharingHook = std::function<torch::Tensor(const core::Frame& frame, AgentMaps& maps)>;
 
 /// A CP model in eval mode on a device with its anchors cached.
 class CpDetector {
@@ -154,6 +155,13 @@ class CpDetector {
 io::DetectionSet detect_frames_cp(CpDetector& detector, const core::Dataset& dataset,
                                   const std::vector<std::size_t>& indices,
                                   const SharingHook& hook = nullptr, bool show_progress = true);
+
+class FeatureSharing;  // lde/nn/cp_sharing.hpp
+/// The same with the feature-sharing planner: every frame's accounting goes into that frame's
+/// "sharing" key and the options into the set's "sharing" key.
+io::DetectionSet detect_frames_cp(CpDetector& detector, const core::Dataset& dataset,
+                                  const std::vector<std::size_t>& indices, FeatureSharing& sharing,
+                                  bool show_progress = true);
 
 // ---------------------------------------------------------------------------------------------
 // Late fusion (reference): every agent runs the single-agent detector on its own cloud, the boxes
