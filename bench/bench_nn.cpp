@@ -1,12 +1,15 @@
 // PointPillars benchmarks: pillarization (points/s), inference (ms/frame: pillarize + forward +
 // decode + NMS) and a training step (ms/step, batch of the profile) for the quick and paper
-// profiles, on a cloud shaped like a 64-beam scan (ground rings plus vehicle-sized clusters).
+// profiles, on frames of the built-in `source` simulator (64-beam scans, ~65 k rays).
 #include <benchmark/benchmark.h>
 
 #include <cmath>
 #include <filesystem>
+#include <map>
 #include <random>
 
+#include "lde/data/open.hpp"
+#include "lde/eval/ground_truth.hpp"
 #include "lde/nn/config.hpp"
 #include "lde/nn/detector.hpp"
 #include "lde/nn/pillars.hpp"
@@ -18,25 +21,17 @@ namespace {
 
 const lde::core::BevRange kRange{-51.2, 51.2, -51.2, 51.2};  // source / v2xsim (DESIGN §5)
 
-lde::core::PointCloud scan_like_cloud(unsigned seed) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<double> u(0, 1);
-  lde::core::PointCloud c;
-  // 64 beams × 1024 azimuth steps; lower beams hit the ground, upper ones walls or nothing.
-  for (int beam = 0; beam < 64; ++beam) {
-    const double elev = (2.0 - beam * (26.9 / 63)) * std::numbers::pi / 180;
-    for (int a = 0; a < 1024; ++a) {
-      const double az = 2 * std::numbers::pi * a / 1024;
-      double r = elev < -0.01 ? 1.9 / std::tan(-elev) : 20 + 60 * u(rng);
-      if (u(rng) < 0.15) r = 5 + 40 * u(rng);  // an object in front
-      if (r > 120 || u(rng) < 0.05) continue;
-      const double z = 1.9 + r * std::tan(elev);
-      c.push_back(float(r * std::cos(az)), float(r * std::sin(az)), float(std::max(-0.2, z) - 1.9),
-                  float(u(rng)));
-    }
-  }
-  return c;
+/// Frame `i` of the built-in `source` simulator (generated on the fly, deterministic): the
+/// learner's 64-beam scan and its ground truth in the learner's frame.
+const lde::core::Frame& sim_frame(std::size_t i) {
+  static const auto dataset = lde::data::open_dataset("sim:source", {});
+  static std::map<std::size_t, lde::core::Frame> cache;
+  auto it = cache.find(i);
+  if (it == cache.end()) it = cache.emplace(i, dataset->frame(i)).first;
+  return it->second;
 }
+
+const lde::core::PointCloud& sim_cloud(std::size_t i) { return sim_frame(i).agents.at(0).cloud; }
 
 lde::nn::DetectorConfig profile(int which) {
   return lde::nn::load_profile(which == 0 ? "quick" : "paper");
@@ -44,7 +39,7 @@ lde::nn::DetectorConfig profile(int which) {
 
 void BM_Pillarize(benchmark::State& state) {
   const auto c = profile(static_cast<int>(state.range(0)));
-  const auto cloud = scan_like_cloud(1);
+  const auto& cloud = sim_cloud(1);
   const auto grid = lde::nn::pillar_grid(kRange, c);
   std::size_t pillars = 0;
   for (auto _ : state) {
@@ -62,8 +57,8 @@ void BM_Inference(benchmark::State& state) {
   lde::nn::set_torch_threads(0);
   const auto c = profile(static_cast<int>(state.range(0)));
   torch::manual_seed(0);
-  lde::nn::Detector det(lde::nn::PointPillars(c));
-  const auto cloud = scan_like_cloud(2);
+  lde::nn::Detector det{lde::nn::PointPillars(c)};
+  const auto& cloud = sim_cloud(2);
   (void)det.detect(cloud, kRange);  // warm-up (anchors, allocator)
   for (auto _ : state) {
     auto boxes = det.detect(cloud, kRange);
@@ -84,11 +79,12 @@ void BM_TrainStep(benchmark::State& state) {
   const auto anchors = lde::nn::make_anchors(grid, c);
   std::vector<lde::nn::Pillars> pillars;
   std::vector<lde::nn::AnchorTargets> targets;
-  std::vector<lde::core::Box3D> boxes;
-  for (int i = 0; i < 12; ++i) boxes.push_back({-40.0 + 7 * i, 3.0 * (i % 5) - 6, -1.15, 4.4, 1.85, 1.5, 0.3 * i});
+  lde::eval::GroundTruthOptions gt;
+  gt.range = kRange;
   for (int b = 0; b < c.train.batch_size; ++b) {
-    pillars.push_back(lde::nn::pillarize(scan_like_cloud(10 + b), grid, c.pillar));
-    targets.push_back(lde::nn::assign_targets(anchors, boxes, {}, c));
+    const auto& f = sim_frame(10 + static_cast<std::size_t>(b));
+    pillars.push_back(lde::nn::pillarize(f.agents.at(0).cloud, grid, c.pillar));
+    targets.push_back(lde::nn::assign_targets(anchors, lde::eval::learner_ground_truth(f, gt), {}, c));
   }
   const auto batch = lde::nn::collate(pillars);
   const auto tg = lde::nn::stack_targets(targets);
@@ -108,14 +104,15 @@ void BM_TrainStep(benchmark::State& state) {
 void BM_TargetAssignment(benchmark::State& state) {
   const auto c = profile(static_cast<int>(state.range(0)));
   const auto anchors = lde::nn::make_anchors(lde::nn::pillar_grid(kRange, c), c);
-  std::vector<lde::core::Box3D> boxes;
-  for (int i = 0; i < 30; ++i) boxes.push_back({-45.0 + 3 * i, 2.0 * (i % 7) - 7, -1.15, 4.4, 1.85, 1.5, 0.2 * i});
+  lde::eval::GroundTruthOptions gt;
+  gt.range = kRange;
+  const auto boxes = lde::eval::learner_ground_truth(sim_frame(3), gt);
   for (auto _ : state) {
     auto t = lde::nn::assign_targets(anchors, boxes, {}, c);
     benchmark::DoNotOptimize(t.num_positive);
   }
   state.SetItemsProcessed(state.iterations());  // frames/s
-  state.SetLabel(c.name + ", 30 boxes");
+  state.SetLabel(c.name + ", " + std::to_string(boxes.size()) + " boxes");
 }
 
 }  // namespace
