@@ -29,6 +29,7 @@ struct EvalArgs {
   int min_points = 1;  // DESIGN §11
   std::string visible_to = "learner";
   bool per_frame_sort = false;  // DESIGN §11: global sort by default
+  bool labels = false;          // --pred is a label set: recall/precision only (Table II)
   std::optional<double> score_threshold;
   std::string json_out;
 };
@@ -96,15 +97,40 @@ int run(const EvalArgs& a) {
 
   lde::cli::PairingOptions pairing;
   pairing.range = range;
+  pairing.scores_optional = a.labels;
   lde::cli::PairingStats stats;
   const auto frames = lde::cli::pair_frames(pred, pred_source, gt, gt_source, pairing, stats);
+  if (a.labels && a.score_threshold && !stats.scored) {
+    throw lde::UsageError("--score-threshold: " + pred_source + " has labels without a score");
+  }
 
   lde::eval::EvalOptions opt;
   opt.per_frame_sort = a.per_frame_sort;
   opt.score_threshold = a.score_threshold;
-  const lde::eval::EvalResult result = lde::eval::evaluate(frames, opt);
-
-  std::fputs(lde::eval::format_table(result).c_str(), stdout);
+  lde::eval::validate(opt);
+  lde::eval::EvalResult result;
+  if (a.labels) {
+    // Label quality (paper Table II): every label counts (or those with score >= threshold).
+    result.n_frames = frames.size();
+    result.score_threshold = a.score_threshold;
+    result.overall = lde::eval::label_quality(frames, {0.3, 0.5}, a.score_threshold);
+    std::printf("label quality over %zu frames: %zu labels%s, %zu ground-truth objects\n", result.n_frames,
+                result.overall.n_detections,
+                a.score_threshold ? fmt::format(" with score >= {:g}", *a.score_threshold).c_str() : "",
+                result.overall.n_gt);
+    for (const auto& t : result.overall.thresholds) {
+      auto pct = [](const std::optional<double>& v) {
+        return v ? fmt::format("{:6.2f}", 100.0 * *v) : std::string("   n/a");
+      };
+      std::printf("  IoU %.1f: recall %s  precision %s  (%zu true positives)\n", t.iou_threshold,
+                  pct(t.recall).c_str(), pct(t.precision).c_str(), t.tp);
+    }
+    std::printf("recall, precision in %%; matching as AP's (docs/evaluation.md)%s\n",
+                stats.scored ? ", highest score first" : ", labels in file order (no scores)");
+  } else {
+    result = lde::eval::evaluate(frames, opt);
+    std::fputs(lde::eval::format_table(result).c_str(), stdout);
+  }
   std::printf("ground truth: %s; predictions: %s\n", gt_source.c_str(), pred_source.c_str());
   if (stats.frames_without_predictions || stats.dropped_out_of_range || stats.ignored_other_class) {
     std::printf(
@@ -142,7 +168,21 @@ int run(const EvalArgs& a) {
         range ? ordered_json(lde::cli::range_to_json(*range)) : ordered_json(nullptr);
     protocol["predictions_outside_range"] =
         range ? "dropped (centre outside bev_range)" : "kept (no range known)";
-    ordered_json j = lde::eval::to_json(result, protocol);
+    ordered_json j;
+    if (a.labels) {
+      protocol["label_quality"] = stats.scored ? "labels ranked by score" : "labels in file order (no scores)";
+      j["format"] = "lde-label-quality";
+      j["version"] = 1;
+      j["protocol"] = protocol;
+      j["frames"] = result.n_frames;
+      j["score_threshold"] = a.score_threshold ? ordered_json(*a.score_threshold) : ordered_json(nullptr);
+      const ordered_json metrics = lde::eval::metrics_to_json(result.overall);
+      for (const auto& [k, v] : metrics.items()) {
+        if (k.rfind("ap", 0) != 0) j[k] = v;  // no AP for a label set
+      }
+    } else {
+      j = lde::eval::to_json(result, protocol);
+    }
     j["inputs"] = {{"pred", pred_source},
                    {"gt", gt_source},
                    {"frames_without_predictions", stats.frames_without_predictions},
@@ -192,6 +232,9 @@ lde::cli::Register reg{
       app.add_option(
           "--score-threshold", a->score_threshold,
           "Recall/precision count only detections with score >= this (default: all; AP uses all)");
+      app.add_flag("--labels", a->labels,
+                   "--pred is a label set (pseudo labels; scores optional): recall/precision at "
+                   "IoU 0.3/0.5 instead of AP (paper Table II)");
       app.add_option("--json", a->json_out, "Also write the figures as JSON");
       return [a] { return run(*a); };
     }};

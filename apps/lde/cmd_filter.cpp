@@ -30,6 +30,7 @@ struct FilterArgs {
   bool no_occlusion = false, no_range = false;
   std::optional<double> range_m;  // override the learner's LidarSpec range
   bool beam_gap_auto = false;     // beam_gap_deg from each frame's learner LidarSpec
+  double min_score = 0.0;         // labels below it are dropped before filtering (DESIGN §10: τ)
   lde::labels::FovFilterOptions opt;
 };
 
@@ -72,6 +73,9 @@ int run(FilterArgs& a) {
   o.non_occlusion = !a.no_occlusion;
   o.range = !a.no_range;
   lde::labels::validate(o);  // bad flag values fail before any work
+  if (!(a.min_score >= 0.0 && a.min_score <= 1.0)) {
+    throw lde::ConfigError("", "--min-score", "must be in [0, 1], got " + std::to_string(a.min_score));
+  }
   if (a.range_m && !(*a.range_m > 0)) {
     throw lde::ConfigError("", "--range", "must be > 0 (m), got " + std::to_string(*a.range_m));
   }
@@ -99,7 +103,7 @@ int run(FilterArgs& a) {
   out.extra = labels.extra;
   lde::labels::FovFilterCounts counts;
   std::size_t frames_without_labels = 0, rays_box = 0, rays_point = 0, nan_points = 0;
-  std::size_t used = 0;
+  std::size_t used = 0, below_min_score = 0;
   {
     lde::Progress progress("fov filter", indices.size());
     lde::labels::FovFilterWorkspace workspace;  // buffers reused from frame to frame
@@ -114,8 +118,24 @@ int run(FilterArgs& a) {
       ++used;
       const lde::io::FrameDetections& in = labels.frames[it->second];
       std::vector<lde::core::Box3D> boxes;
+      std::vector<std::size_t> source;  // boxes[j] is in.boxes[source[j]]
       boxes.reserve(in.boxes.size());
-      for (const auto& d : in.boxes) boxes.push_back(d.box);
+      for (std::size_t k = 0; k < in.boxes.size(); ++k) {
+        const auto& d = in.boxes[k];
+        if (a.min_score > 0.0) {
+          if (!d.score) {
+            throw lde::DataError(a.labels, "frames[" + std::to_string(it->second) + "].boxes[" +
+                                               std::to_string(k) + "].score",
+                                 "--min-score needs scored labels");
+          }
+          if (*d.score < a.min_score) {
+            ++below_min_score;
+            continue;
+          }
+        }
+        boxes.push_back(d.box);
+        source.push_back(k);
+      }
       if (frame.agents.empty()) {
         throw lde::DataError(a.data, key_of(frame.sequence, frame.index), "frame has no learner");
       }
@@ -143,7 +163,7 @@ int run(FilterArgs& a) {
       f.sequence = in.sequence;
       f.index = in.index;
       f.extra = in.extra;
-      for (const std::size_t k : r.kept) f.boxes.push_back(in.boxes[k]);  // the original box
+      for (const std::size_t k : r.kept) f.boxes.push_back(in.boxes[source[k]]);  // the original box
       out.frames.push_back(std::move(f));
     }
     progress.finish();
@@ -155,8 +175,10 @@ int run(FilterArgs& a) {
   record["data"] = a.data;
   record["split"] = a.split;
   record["options"] = options_json(o, a.range_m);
+  record["options"]["min_score"] = a.min_score;
   if (a.beam_gap_auto) record["options"]["beam_gap_deg"] = "learner LidarSpec mean beam spacing";
-  record["counts"] = {{"input", counts.input},
+  record["counts"] = {{"below_min_score", below_min_score},
+                      {"input", counts.input},
                       {"kept", counts.kept},
                       {"out_of_range", counts.out_of_range},
                       {"not_visible", counts.not_visible},
@@ -167,6 +189,9 @@ int run(FilterArgs& a) {
   const auto pct = [&](std::size_t n) {
     return counts.input ? 100.0 * static_cast<double>(n) / static_cast<double>(counts.input) : 0.0;
   };
+  if (a.min_score > 0.0) {
+    std::printf("dropped %zu labels with score < %g before filtering\n", below_min_score, a.min_score);
+  }
   std::printf("fov filter: %zu frames, %zu boxes in, %zu kept (%.1f%%)\n", used, counts.input,
               counts.kept, pct(counts.kept));
   std::printf("removed  out of range: %zu (%.1f%%)%s\n", counts.out_of_range,
@@ -219,6 +244,9 @@ lde::cli::Register reg{
                    "Ablation: the learner's cloud does not block rays");
       app.add_flag("--no-occlusion", a->no_occlusion, "Ablation: no BEV non-occlusion test");
       app.add_flag("--no-range", a->no_range, "Ablation: no LiDAR range test");
+      app.add_option("--min-score", a->min_score,
+                     "Drop labels with score below this before filtering (LDE: tau = 0.25; 0: keep all)")
+          ->capture_default_str();
       app.add_option("--eps-max", o.eps.eps_max, "epsilon_max of eq. (7)")->capture_default_str();
       app.add_option("--eps-min", o.eps.eps_min, "epsilon_min of eq. (7)")->capture_default_str();
       app.add_option("--lambda", o.eps.lambda_per_m, "lambda of eq. (7), 1/m")

@@ -76,6 +76,7 @@ std::vector<eval::EvalFrame> pair_frames(const io::DetectionSet& pred,
 
   std::vector<eval::EvalFrame> frames(gt.frames.size());
   std::vector<char> has_pred(gt.frames.size(), 0);
+  bool all_scored = true;
   for (std::size_t i = 0; i < pred.frames.size(); ++i) {
     const auto& pf = pred.frames[i];
     auto it = gt_pos.find({pf.sequence, pf.index});
@@ -88,10 +89,11 @@ std::vector<eval::EvalFrame> pair_frames(const io::DetectionSet& pred,
     eval::EvalFrame& ef = frames[it->second];
     for (std::size_t k = 0; k < pf.boxes.size(); ++k) {
       const auto& d = pf.boxes[k];
-      if (!d.score) {
+      if (!d.score && !options.scores_optional) {
         throw DataError(pred_source, fmt::format("frames[{}].boxes[{}].score", i, k),
-                        "predictions need a score to be ranked for AP");
+                        "predictions need a score to be ranked for AP (a label set: lde eval --labels)");
       }
+      if (!d.score) all_scored = false;
       if (d.cls != options.cls) {
         ++stats.ignored_other_class;
         continue;
@@ -101,9 +103,13 @@ std::vector<eval::EvalFrame> pair_frames(const io::DetectionSet& pred,
         continue;
       }
       ef.detections.push_back(d.box);
-      ef.scores.push_back(*d.score);
+      if (d.score) ef.scores.push_back(*d.score);
     }
   }
+  if (!all_scored) {
+    for (auto& f : frames) f.scores.clear();
+  }
+  stats.scored = all_scored;
   for (std::size_t i = 0; i < gt.frames.size(); ++i) {
     if (!has_pred[i]) ++stats.frames_without_predictions;
     for (const auto& d : gt.frames[i].boxes) {

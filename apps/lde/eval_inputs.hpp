@@ -25,16 +25,21 @@ struct PairingStats {
   std::size_t frames_without_predictions = 0;  // GT frames with no entry in the predictions
   std::size_t dropped_out_of_range = 0;        // predictions whose centre is outside bev_range
   std::size_t ignored_other_class = 0;         // boxes (either side) of another class
+  bool scored = true;                          // every prediction has a score
 };
 
 struct PairingOptions {
   std::string cls = "vehicle";          // the evaluated class (DESIGN §3: v1 evaluates vehicles)
   std::optional<core::BevRange> range;  // drop predictions whose centre is outside (if set)
+  /// A label set (pseudo labels, filtered or not) may come without scores: then every frame's
+  /// scores stay empty (eval::label_quality only). Predictions for AP need them (DataError).
+  bool scores_optional = false;
 };
 
 /// One eval frame per GT frame, in the GT's order. A GT frame without a prediction entry has no
 /// detections; a prediction frame absent from the GT is a DataError naming `pred_source` and the
-/// frame; a prediction without a score is a DataError naming its JSON path.
+/// frame; a prediction without a score is a DataError naming its JSON path (unless
+/// scores_optional: then, if any box lacks a score, no frame gets scores).
 std::vector<eval::EvalFrame> pair_frames(const io::DetectionSet& pred,
                                          const std::string& pred_source, const io::DetectionSet& gt,
                                          const std::string& gt_source,

@@ -2,13 +2,11 @@
 
 #include <chrono>
 #include <cmath>
-#include <future>
-#include <numeric>
-#include <sstream>
 
 #include "lde/core/error.hpp"
 #include "lde/core/log.hpp"
 #include "lde/core/progress.hpp"
+#include "train_loop.hpp"
 
 namespace lde::nn {
 
@@ -117,36 +115,6 @@ CooperativeModel initial_cp_model(const std::string& init, const DetectorConfig&
 
 namespace {
 
-std::string rng_to_string(const std::mt19937_64& rng) {
-  std::ostringstream os;
-  os << rng;
-  return os.str();
-}
-
-void rng_from_string(std::mt19937_64& rng, const std::string& s, const std::filesystem::path& path) {
-  std::istringstream is(s);
-  is >> rng;
-  if (is.fail()) throw DataError(path.string(), "train_state.rng_state", "unreadable RNG state");
-}
-
-struct EpochPlan {
-  std::vector<std::size_t> order;
-  std::vector<std::uint64_t> seed;  // per position: augmentation and keep masks
-};
-
-EpochPlan plan_epoch(std::size_t n, std::mt19937_64& rng) {
-  EpochPlan p;
-  p.order.resize(n);
-  std::iota(p.order.begin(), p.order.end(), std::size_t{0});
-  for (std::size_t i = n; i > 1; --i) {
-    std::uniform_int_distribution<std::size_t> d(0, i - 1);
-    std::swap(p.order[i - 1], p.order[d(rng)]);
-  }
-  p.seed.resize(n);
-  for (auto& s : p.seed) s = rng();
-  return p;
-}
-
 struct PreparedCpBatch {
   std::vector<Pillars> pillars;  // every agent of every frame, in order
   std::vector<std::vector<Eigen::Isometry3d>> poses;
@@ -155,15 +123,6 @@ struct PreparedCpBatch {
   BatchTargets targets;
   std::int64_t agents = 0;
 };
-
-void move_optimizer_state(torch::optim::Adam& opt, const torch::Device& device) {
-  for (auto& kv : opt.state()) {
-    auto& st = static_cast<torch::optim::AdamParamState&>(*kv.second);
-    st.exp_avg(st.exp_avg().to(device));
-    st.exp_avg_sq(st.exp_avg_sq().to(device));
-    if (st.max_exp_avg_sq().defined()) st.max_exp_avg_sq(st.max_exp_avg_sq().to(device));
-  }
-}
 
 }  // namespace
 
@@ -192,7 +151,7 @@ TrainResult train_cp(const core::Dataset& dataset, const std::string& split,
     LoadedCpCheckpoint ck = load_cp_checkpoint(o.out, &config);
     if (!ck.state) throw DataError(o.out.string(), "train_state", "not a training checkpoint");
     state = *ck.state;
-    if (!state.rng_state.empty()) rng_from_string(rng, state.rng_state, o.out);
+    if (!state.rng_state.empty()) detail::rng_from_string(rng, state.rng_state, o.out);
     model = ck.model;
     resumed = true;
     log().info("resuming {} at epoch {} step {} (last loss {:.4f})", o.out.string(), state.epoch,
@@ -205,143 +164,67 @@ TrainResult train_cp(const core::Dataset& dataset, const std::string& split,
                                torch::optim::AdamOptions(tc.lr).weight_decay(tc.weight_decay));
   if (resumed) {
     load_cp_optimizer_state(o.out, optimizer);
-    move_optimizer_state(optimizer, o.device);
+    detail::move_optimizer_state(optimizer, o.device);
   }
 
   const core::BevRange range = options.ground_truth.range;
   const BevGrid grid = pillar_grid(range, config);
   const Anchors anchors = make_anchors(grid, config);
   const std::size_t bs = static_cast<std::size_t>(tc.batch_size);
-  const std::int64_t steps_per_epoch = static_cast<std::int64_t>((n + bs - 1) / bs);
-  const std::int64_t total_steps = steps_per_epoch * o.epochs;
   log().info("training CP profile {} on {} frames of {}: grid {}x{} at {} m, batch {}, {} steps/epoch, "
              "epochs {}..{}, ground truth visible to {}, keep ~U({}, {}), random cells p={}",
-             config.name, n, split, grid.H, grid.W, grid.res_m, bs, steps_per_epoch, state.epoch + 1,
+             config.name, n, split, grid.H, grid.W, grid.res_m, bs, (n + bs - 1) / bs, state.epoch + 1,
              o.epochs, eval::to_string(options.ground_truth.visible_to), options.keep_min,
              options.keep_max, options.random_cells_prob);
 
-  TrainResult result;
-  auto save = [&](const TrainState& s) { save_cp_checkpoint(o.out, model, &optimizer, &s); };
-  Progress progress("train-cp " + config.name,
-                    static_cast<std::size_t>(std::max<std::int64_t>(0, total_steps - state.step)),
-                    ProgressOptions{o.show_progress ? ProgressOptions::Mode::automatic
-                                                    : ProgressOptions::Mode::silent});
-
-  for (std::int64_t epoch = state.epoch; epoch < o.epochs; ++epoch) {
-    const std::string epoch_rng = rng_to_string(rng);
-    const EpochPlan plan = plan_epoch(n, rng);
-    const std::int64_t first = state.step_in_epoch;
-
-    auto prepare = [&dataset, &indices, &plan, &config, &grid, &anchors, &options, n, bs](std::int64_t s) {
-      PreparedCpBatch pb;
-      std::vector<AnchorTargets> targets;
-      const std::size_t end = std::min(n, static_cast<std::size_t>(s + 1) * bs);
-      for (std::size_t q = static_cast<std::size_t>(s) * bs; q < end; ++q) {
-        CpSample sample = cp_sample(dataset.frame(indices[plan.order[q]]), options.ground_truth);
-        std::mt19937_64 frame_rng(plan.seed[q]);
-        if (config.train.augment.enabled) augment_cooperative(sample, config.train.augment, frame_rng);
-        for (const auto& c : sample.clouds) pb.pillars.push_back(pillarize(c, grid, config.pillar));
-        pb.agents += static_cast<std::int64_t>(sample.clouds.size());
-        pb.poses.push_back(sample.T_learner_from_agent);
-        pb.ids.push_back(sample.agent_ids);
-        pb.mask_seed.push_back(frame_rng());
-        targets.push_back(assign_targets(anchors, sample.boxes, {}, config));
-      }
-      pb.targets = stack_targets(targets);
-      return pb;
-    };
-
-    double epoch_loss = 0;
-    std::int64_t epoch_steps = 0, epoch_agents = 0;
-    std::future<PreparedCpBatch> next;
-    if (first < steps_per_epoch) next = std::async(std::launch::async, prepare, first);
-    for (std::int64_t s = first; s < steps_per_epoch; ++s) {
-      PreparedCpBatch batch = next.get();
-      if (s + 1 < steps_per_epoch) next = std::async(std::launch::async, prepare, s + 1);
-      epoch_agents += batch.agents;
-
-      optimizer.zero_grad();
-      const std::vector<AgentMaps> maps =
-          model->encode_pillars(batch.pillars, batch.poses, batch.ids, range, /*with_utility=*/true);
-      std::vector<torch::Tensor> keep;
-      for (std::size_t b = 0; b < maps.size(); ++b) {
-        std::mt19937_64 mask_rng(batch.mask_seed[b]);
-        keep.push_back(training_keep_mask(maps[b], options, mask_rng));
-      }
-      const HeadOutput out = model->fuse(maps, keep);
-      const BatchTargets tg = batch.targets.to(o.device);
-      LossBreakdown loss = detection_loss(out, tg, config.loss);
-      const double loss_v = loss.total.item<double>();
-      if (!std::isfinite(loss_v)) {
-        if (next.valid()) next.wait();
-        throw Error("CP training diverged: loss is " + std::to_string(loss_v) + " at epoch " +
-                    std::to_string(epoch + 1) + " step " + std::to_string(state.step + 1) +
-                    "; the last good checkpoint is kept at " + o.out.string());
-      }
-      loss.total.backward();
-      if (tc.grad_clip_norm > 0) {
-        const double norm = torch::nn::utils::clip_grad_norm_(model->parameters(), tc.grad_clip_norm);
-        if (!std::isfinite(norm)) {
-          if (next.valid()) next.wait();
-          throw Error("CP training diverged: gradient norm is " + std::to_string(norm) +
-                      " at step " + std::to_string(state.step + 1) +
-                      "; the last good checkpoint is kept at " + o.out.string());
-        }
-      }
-      optimizer.step();
-
-      ++state.step;
-      state.step_in_epoch = s + 1;
-      state.last_loss = loss_v;
-      state.rng_state = epoch_rng;
-      result.losses.push_back(loss_v);
-      epoch_loss += loss_v;
-      ++epoch_steps;
-      StepReport rep{epoch, state.step, loss_v, loss.cls.item<double>(), loss.box.item<double>(),
-                     loss.dir.item<double>(), loss.num_positive};
-      if (o.on_step) o.on_step(rep);
-      progress.set_status(fmt::format("epoch {}/{} loss {:.4f} (cls {:.3f} box {:.3f} dir {:.3f})",
-                                      epoch + 1, o.epochs, loss_v, rep.cls, rep.box, rep.dir));
-      progress.advance();
-
-      const double elapsed_s =
-          std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
-      const bool stop_now = (o.stop && o.stop->load()) ||
-                            (o.max_steps > 0 && state.step >= o.max_steps) ||
-                            (o.max_seconds > 0 && elapsed_s >= o.max_seconds);
-      if (stop_now && s + 1 < steps_per_epoch) {
-        if (next.valid()) next.wait();
-        save(state);
-        result.interrupted = true;
-        result.state = state;
-        progress.finish();
-        log().info("CP training stopped at epoch {} step {}; checkpoint {}", epoch + 1, state.step,
-                   o.out.string());
-        result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
-        return result;
-      }
-      if (state.step % tc.checkpoint_every_steps == 0 && s + 1 < steps_per_epoch) save(state);
-      if (stop_now) break;
+  std::int64_t frames_seen = 0, agents_seen = 0;
+  detail::LoopSpec<PreparedCpBatch> spec;
+  spec.what = "CP training";
+  spec.progress = "train-cp " + config.name;
+  spec.samples = n;
+  spec.batch_size = bs;
+  spec.prepare = [&dataset, &indices, &config, &grid, &anchors, &options, n, bs](
+                     std::int64_t s, const detail::EpochPlan& plan) {
+    PreparedCpBatch pb;
+    std::vector<AnchorTargets> targets;
+    const std::size_t end = std::min(n, static_cast<std::size_t>(s + 1) * bs);
+    for (std::size_t q = static_cast<std::size_t>(s) * bs; q < end; ++q) {
+      CpSample sample = cp_sample(dataset.frame(indices[plan.order[q]]), options.ground_truth);
+      std::mt19937_64 frame_rng(plan.seed[q]);
+      if (config.train.augment.enabled) augment_cooperative(sample, config.train.augment, frame_rng);
+      for (const auto& c : sample.clouds) pb.pillars.push_back(pillarize(c, grid, config.pillar));
+      pb.agents += static_cast<std::int64_t>(sample.clouds.size());
+      pb.poses.push_back(sample.T_learner_from_agent);
+      pb.ids.push_back(sample.agent_ids);
+      pb.mask_seed.push_back(frame_rng());
+      targets.push_back(assign_targets(anchors, sample.boxes, {}, config));
     }
-    state.epoch = epoch + 1;
-    state.step_in_epoch = 0;
-    state.rng_state = rng_to_string(rng);
-    save(state);
-    log().info("CP epoch {}/{}: mean loss {:.4f} over {} steps, {:.2f} agents per frame", epoch + 1,
-               o.epochs, epoch_steps ? epoch_loss / epoch_steps : 0.0, epoch_steps,
-               epoch_steps ? static_cast<double>(epoch_agents) / static_cast<double>(std::min<std::size_t>(n, epoch_steps * bs)) : 0.0);
-    const double elapsed_s =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
-    if ((o.stop && o.stop->load()) || (o.max_steps > 0 && state.step >= o.max_steps) ||
-        (o.max_seconds > 0 && elapsed_s >= o.max_seconds)) {
-      result.interrupted = state.epoch < o.epochs;
-      break;
+    pb.targets = stack_targets(targets);
+    return pb;
+  };
+  spec.loss = [&](PreparedCpBatch& batch) {
+    const std::vector<AgentMaps> maps =
+        model->encode_pillars(batch.pillars, batch.poses, batch.ids, range, /*with_utility=*/true);
+    std::vector<torch::Tensor> keep;
+    for (std::size_t b = 0; b < maps.size(); ++b) {
+      std::mt19937_64 mask_rng(batch.mask_seed[b]);
+      keep.push_back(training_keep_mask(maps[b], options, mask_rng));
     }
-  }
-  progress.finish();
-  result.state = state;
-  result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
-  return result;
+    return detection_loss(model->fuse(maps, keep), batch.targets.to(o.device), config.loss);
+  };
+  spec.save = [&](const TrainState& s) { save_cp_checkpoint(o.out, model, &optimizer, &s); };
+  spec.on_batch = [&](const PreparedCpBatch& b) {
+    frames_seen += static_cast<std::int64_t>(b.poses.size());
+    agents_seen += b.agents;
+  };
+  spec.epoch_note = [&] {
+    std::string note = frames_seen ? fmt::format(", {:.2f} agents per frame",
+                                                 static_cast<double>(agents_seen) / static_cast<double>(frames_seen))
+                                   : std::string();
+    frames_seen = agents_seen = 0;
+    return note;
+  };
+  return detail::run_loop(spec, optimizer, model->parameters(), tc, o, state, rng, t_start);
 }
 
 }  // namespace lde::nn

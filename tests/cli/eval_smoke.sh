@@ -8,19 +8,8 @@ T="$(mktemp -d)"
 trap 'rm -rf "$T"' EXIT
 fail=0
 
-check() {  # check NAME EXPECTED_RC PATTERN_IN_OUTPUT -- command...
-  local name="$1" want="$2" pattern="$3"
-  shift 4
-  "$@" >"$T/out" 2>&1
-  local rc=$?
-  if [[ $rc -ne $want ]]; then
-    echo "FAIL $name: exit $rc, expected $want"; sed 's/^/    /' "$T/out"; fail=1; return
-  fi
-  if [[ -n "$pattern" ]] && ! grep -qE -- "$pattern" "$T/out"; then
-    echo "FAIL $name: output lacks /$pattern/"; sed 's/^/    /' "$T/out"; fail=1; return
-  fi
-  echo "ok   $name"
-}
+# shellcheck source=lib/check.bash
+source "$(dirname "${BASH_SOURCE[0]}")/lib/check.bash"
 
 json_value() {  # json_value FILE KEY: the top-level number of KEY (first occurrence)
   grep -oE "^ \"$2\": [-0-9.e]+" "$1" | head -1 | awk '{print $2}'
@@ -69,6 +58,12 @@ head -c 700 "$D/pred.json" > "$T/trunc.json"
 check "truncated pred"   3 "$T/trunc.json.*malformed JSON" -- "$LDE" eval --pred "$T/trunc.json" --gt "$D/gt.json"
 echo '{"format": "lde-detections", "version": 1, "coordinates": "learner", "frames": [{"sequence": "s0", "index": 0, "boxes": [{"x": 1, "y": 2, "z": 0, "l": 4, "w": 2, "h": 1.5, "yaw": 0, "class": "vehicle"}]}]}' > "$T/noscore.json"
 check "pred without score" 3 "noscore.json: frames\[0\]\.boxes\[0\]\.score" -- "$LDE" eval --pred "$T/noscore.json" --data "$D/tiny_native"
+# A label set (no scores) is scored for recall/precision with --labels (paper Table II).
+check "labels = GT"      0 "IoU 0.5: recall 100.00  precision 100.00" -- "$LDE" eval --labels --pred "$D/gt.json" --gt "$D/gt.json" --json "$T/lq.json"
+grep -q '"format": "lde-label-quality"' "$T/lq.json" || { echo "FAIL label-quality JSON"; fail=1; }
+grep -q '"ap0.5"' "$T/lq.json" && { echo "FAIL label-quality JSON has an AP"; fail=1; }
+check "labels no score"  0 "file order" -- "$LDE" eval --labels --pred "$T/noscore.json" --data "$D/tiny_native"
+check "labels threshold" 2 "without a score" -- "$LDE" eval --labels --pred "$T/noscore.json" --data "$D/tiny_native" --score-threshold 0.5
 sed 's/"index": 5,/"index": 6,/' "$D/pred.json" > "$T/extra_frame.json"
 check "pred frame not in GT" 3 "extra_frame.json: frames\[1\].*not in the ground truth" -- "$LDE" eval --pred "$T/extra_frame.json" --gt "$D/gt.json"
 sed 's/"version": 1/"version": 9/' "$D/gt.json" > "$T/v9.json"

@@ -9,19 +9,8 @@ T="$(mktemp -d)"
 trap 'rm -rf "$T"' EXIT
 fail=0
 
-check() {  # check NAME EXPECTED_RC PATTERN_IN_OUTPUT -- command...
-  local name="$1" want="$2" pattern="$3"
-  shift 4
-  "$@" >"$T/out" 2>&1
-  local rc=$?
-  if [[ $rc -ne $want ]]; then
-    echo "FAIL $name: exit $rc, expected $want"; sed 's/^/    /' "$T/out"; fail=1; return
-  fi
-  if [[ -n "$pattern" ]] && ! grep -qE -- "$pattern" "$T/out"; then
-    echo "FAIL $name: output lacks /$pattern/"; sed 's/^/    /' "$T/out"; fail=1; return
-  fi
-  echo "ok   $name"
-}
+# shellcheck source=lib/check.bash
+source "$(dirname "${BASH_SOURCE[0]}")/lib/check.bash"
 count() {  # count PATTERN: the first number after PATTERN in $T/out
   grep -oE -- "$1[0-9]+" "$T/out" | head -1 | grep -oE '[0-9]+$'
 }
@@ -95,6 +84,22 @@ PY
 if command -v python3 >/dev/null; then
   check "duplicate frame" 3 "dup.json: frames\[3\]" -- "$LDE" filter --labels "$T/dup.json" --data "$T/ds" --split all --out "$T/x.json"
 fi
+# --min-score (LDE's tau) drops low-confidence labels before the filter sees them.
+python3 - "$T/any.json" "$T/scored.json" <<'PY'
+import json, sys
+d = json.load(open(sys.argv[1]))
+k = 0
+for f in d["frames"]:
+    for b in f["boxes"]:
+        b["score"] = 0.1 if k % 2 == 0 else 0.9
+        k += 1
+json.dump(d, open(sys.argv[2], "w"))
+PY
+n_low=$(python3 -c "import json,sys; print(sum(1 for f in json.load(open(sys.argv[1]))['frames'] for b in f['boxes'] if b['score'] < 0.5))" "$T/scored.json")
+check "min-score" 0 "dropped $n_low labels with score < 0.5" -- "$LDE" filter --labels "$T/scored.json" --data "$T/ds" --split all --out "$T/fs.json" --min-score 0.5
+grep -q '"below_min_score": *'"$n_low" "$T/fs.json" || { echo "FAIL below_min_score not recorded"; fail=1; }
+check "min-score unscored" 3 "needs scored labels" -- "$LDE" filter --labels "$T/any.json" --data "$T/ds" --split all --out "$T/x.json" --min-score 0.5
+check "bad min-score" 2 "--min-score" -- "$LDE" filter --labels "$T/scored.json" --data "$T/ds" --out "$T/x.json" --min-score 1.5
 check "bad eps" 2 "eps.eps_min" -- "$LDE" filter --labels "$T/any.json" --data "$T/ds" --out "$T/x.json" --eps-min 0.99
 check "bad voxel" 2 "voxel_size_m" -- "$LDE" filter --labels "$T/any.json" --data "$T/ds" --out "$T/x.json" --voxel 0
 check "bad range" 2 "--range" -- "$LDE" filter --labels "$T/any.json" --data "$T/ds" --out "$T/x.json" --range -5

@@ -9,19 +9,8 @@ T="$(mktemp -d)"
 trap 'rm -rf "$T"' EXIT
 fail=0
 
-check() {  # check NAME EXPECTED_RC PATTERN_IN_OUTPUT -- command...
-  local name="$1" want="$2" pattern="$3"
-  shift 4
-  "$@" >"$T/out" 2>&1
-  local rc=$?
-  if [[ $rc -ne $want ]]; then
-    echo "FAIL $name: exit $rc, expected $want"; sed 's/^/    /' "$T/out"; fail=1; return
-  fi
-  if [[ -n "$pattern" ]] && ! grep -qE -- "$pattern" "$T/out"; then
-    echo "FAIL $name: output lacks /$pattern/"; sed 's/^/    /' "$T/out"; fail=1; return
-  fi
-  echo "ok   $name"
-}
+# shellcheck source=lib/check.bash
+source "$(dirname "${BASH_SOURCE[0]}")/lib/check.bash"
 
 check "convert opv2v"   0 "converted 4 frames \(opv2v\)" -- "$LDE" convert --from opv2v "$D/opv2v" --out "$T/n_opv2v"
 check "convert v2xsim"  0 "converted 3 frames \(v2xsim\)" -- "$LDE" convert --from v2xsim "$D/v2xsim" --out "$T/n_v2xsim"

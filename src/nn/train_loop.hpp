@@ -1,0 +1,193 @@
+#pragma once
+// The training loop shared by the single-agent trainer (train.cpp) and the CP trainer
+// (cp_train.cpp), private to lde_nn: seeded epoch plans (sample order + one seed per position, so
+// a resumed epoch replays the same batches), a loader thread preparing the next batch while the
+// step runs, Adam step with gradient clipping, NaN/Inf guard, progress with loss and ETA,
+// checkpoints every N steps and at every epoch end, and the stop conditions (signal, max steps,
+// wall time) with a checkpoint.
+
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <functional>
+#include <future>
+#include <numeric>
+#include <random>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <torch/torch.h>
+
+#include "lde/core/error.hpp"
+#include "lde/core/log.hpp"
+#include "lde/core/progress.hpp"
+#include "lde/nn/pointpillars.hpp"
+#include "lde/nn/train.hpp"
+
+namespace lde::nn::detail {
+
+inline std::string rng_to_string(const std::mt19937_64& rng) {
+  std::ostringstream os;
+  os << rng;
+  return os.str();
+}
+
+inline void rng_from_string(std::mt19937_64& rng, const std::string& s, const std::filesystem::path& path) {
+  std::istringstream is(s);
+  is >> rng;
+  if (is.fail()) throw DataError(path.string(), "train_state.rng_state", "unreadable RNG state");
+}
+
+/// The epoch's plan: the order of the samples and one seed per position (augmentation, keep
+/// masks), both drawn from the trainer's RNG.
+struct EpochPlan {
+  std::vector<std::size_t> order;
+  std::vector<std::uint64_t> seed;
+};
+
+inline EpochPlan plan_epoch(std::size_t n, std::mt19937_64& rng) {
+  EpochPlan p;
+  p.order.resize(n);
+  std::iota(p.order.begin(), p.order.end(), std::size_t{0});
+  for (std::size_t i = n; i > 1; --i) {
+    std::uniform_int_distribution<std::size_t> d(0, i - 1);
+    std::swap(p.order[i - 1], p.order[d(rng)]);
+  }
+  p.seed.resize(n);
+  for (auto& s : p.seed) s = rng();
+  return p;
+}
+
+inline void move_optimizer_state(torch::optim::Adam& opt, const torch::Device& device) {
+  for (auto& kv : opt.state()) {
+    auto& st = static_cast<torch::optim::AdamParamState&>(*kv.second);
+    st.exp_avg(st.exp_avg().to(device));
+    st.exp_avg_sq(st.exp_avg_sq().to(device));
+    if (st.max_exp_avg_sq().defined()) st.max_exp_avg_sq(st.max_exp_avg_sq().to(device));
+  }
+}
+
+/// What differs between the trainers.
+template <class Batch>
+struct LoopSpec {
+  std::string what;      // "training", "CP training": messages
+  std::string progress;  // progress label, e.g. "train quick"
+  std::size_t samples = 0, batch_size = 1;
+  /// Builds batch `step` of the epoch (samples plan.order[step·bs ...]); runs on the loader thread.
+  std::function<Batch(std::int64_t step, const EpochPlan& plan)> prepare;
+  /// Forward pass and loss of a batch (on the training thread).
+  std::function<LossBreakdown(Batch& batch)> loss;
+  /// Writes the checkpoint (model, optimizer, `state`).
+  std::function<void(const TrainState& state)> save;
+  /// Optional: per-batch statistics, and the note appended to the epoch's log line (which then
+  /// resets them).
+  std::function<void(const Batch& batch)> on_batch;
+  std::function<std::string()> epoch_note;
+};
+
+/// Runs epochs state.epoch … o.epochs−1 from state.step_in_epoch; `rng` is the trainer's RNG
+/// positioned at the start of state.epoch. Returns the result; throws Error on divergence (the
+/// last checkpoint is kept).
+template <class Batch>
+TrainResult run_loop(const LoopSpec<Batch>& spec, torch::optim::Adam& optimizer,
+                     const std::vector<torch::Tensor>& parameters, const TrainOptions& tc,
+                     const TrainRunOptions& o, TrainState state, std::mt19937_64& rng,
+                     std::chrono::steady_clock::time_point t_start) {
+  const std::size_t n = spec.samples, bs = spec.batch_size;
+  const auto steps_per_epoch = static_cast<std::int64_t>((n + bs - 1) / bs);
+  const std::int64_t total_steps = steps_per_epoch * o.epochs;
+  TrainResult result;
+  Progress progress(spec.progress,
+                    static_cast<std::size_t>(std::max<std::int64_t>(0, total_steps - state.step)),
+                    ProgressOptions{o.show_progress ? ProgressOptions::Mode::automatic
+                                                    : ProgressOptions::Mode::silent});
+  auto elapsed = [&] {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  };
+  auto should_stop = [&] {
+    return (o.stop && o.stop->load()) || (o.max_steps > 0 && state.step >= o.max_steps) ||
+           (o.max_seconds > 0 && elapsed() >= o.max_seconds);
+  };
+  auto diverged = [&](const std::string& what_is, double v, std::future<Batch>& next) {
+    if (next.valid()) next.wait();
+    return Error(spec.what + " diverged: " + what_is + " is " + std::to_string(v) + " at step " +
+                 std::to_string(state.step + 1) + "; the last good checkpoint is kept at " +
+                 o.out.string());
+  };
+
+  for (std::int64_t epoch = state.epoch; epoch < o.epochs; ++epoch) {
+    const std::string epoch_rng = rng_to_string(rng);
+    const EpochPlan plan = plan_epoch(n, rng);
+    const std::int64_t first = state.step_in_epoch;
+    auto prepare = [&spec, &plan](std::int64_t s) { return spec.prepare(s, plan); };
+
+    double epoch_loss = 0;
+    std::int64_t epoch_steps = 0;
+    std::future<Batch> next;
+    if (first < steps_per_epoch) next = std::async(std::launch::async, prepare, first);
+    for (std::int64_t s = first; s < steps_per_epoch; ++s) {
+      Batch batch = next.get();
+      // The loader prepares the next batch while this step runs.
+      if (s + 1 < steps_per_epoch) next = std::async(std::launch::async, prepare, s + 1);
+      if (spec.on_batch) spec.on_batch(batch);
+
+      optimizer.zero_grad();
+      LossBreakdown loss = spec.loss(batch);
+      const double loss_v = loss.total.item<double>();
+      if (!std::isfinite(loss_v)) throw diverged("loss", loss_v, next);
+      loss.total.backward();
+      if (tc.grad_clip_norm > 0) {
+        const double norm = torch::nn::utils::clip_grad_norm_(parameters, tc.grad_clip_norm);
+        if (!std::isfinite(norm)) throw diverged("gradient norm", norm, next);
+      }
+      optimizer.step();
+
+      ++state.step;
+      state.step_in_epoch = s + 1;
+      state.last_loss = loss_v;
+      state.rng_state = epoch_rng;  // a mid-epoch checkpoint replays this epoch's plan
+      result.losses.push_back(loss_v);
+      epoch_loss += loss_v;
+      ++epoch_steps;
+      StepReport rep{epoch, state.step, loss_v, loss.cls.item<double>(), loss.box.item<double>(),
+                     loss.dir.item<double>(), loss.num_positive};
+      if (o.on_step) o.on_step(rep);
+      progress.set_status(fmt::format("epoch {}/{} loss {:.4f} (cls {:.3f} box {:.3f} dir {:.3f})",
+                                      epoch + 1, o.epochs, loss_v, rep.cls, rep.box, rep.dir));
+      progress.advance();
+
+      const bool stop_now = should_stop();
+      if (stop_now && s + 1 < steps_per_epoch) {
+        if (next.valid()) next.wait();
+        spec.save(state);
+        result.interrupted = true;
+        result.state = state;
+        progress.finish();
+        log().info("{} stopped at epoch {} step {}; checkpoint {}", spec.what, epoch + 1, state.step,
+                   o.out.string());
+        result.seconds = elapsed();
+        return result;
+      }
+      if (state.step % tc.checkpoint_every_steps == 0 && s + 1 < steps_per_epoch) spec.save(state);
+      if (stop_now) break;  // last step of the epoch: the epoch checkpoint below is the stop point
+    }
+    state.epoch = epoch + 1;
+    state.step_in_epoch = 0;
+    state.rng_state = rng_to_string(rng);
+    spec.save(state);
+    log().info("{} epoch {}/{}: mean loss {:.4f} over {} steps{}", spec.what, epoch + 1, o.epochs,
+               epoch_steps ? epoch_loss / static_cast<double>(epoch_steps) : 0.0, epoch_steps,
+               spec.epoch_note ? spec.epoch_note() : std::string());
+    if (should_stop()) {
+      result.interrupted = state.epoch < o.epochs;
+      break;
+    }
+  }
+  progress.finish();
+  result.state = state;
+  result.seconds = elapsed();
+  return result;
+}
+
+}  // namespace lde::nn::detail
