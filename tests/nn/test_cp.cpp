@@ -54,8 +54,9 @@ void add_box_points(core::PointCloud& cloud, const core::Box3D& box_world,
 }
 
 /// Learner at (3, −2) yaw 0.3; a CAV at (13, 4) yaw −0.8; three cars, the third one hidden from
-/// the learner (only the CAV has points on it).
-core::Frame make_frame(std::uint64_t seed, int n_agents = 2) {
+/// the learner (only the CAV has points on it). Without `hidden_car` the third car is absent; the
+/// learner's cloud is the same either way (same seed).
+core::Frame make_frame(std::uint64_t seed, int n_agents = 2, bool hidden_car = true) {
   std::mt19937_64 rng(seed);
   core::Frame f;
   f.sequence = "seq" + std::to_string(seed);
@@ -71,12 +72,13 @@ core::Frame make_frame(std::uint64_t seed, int n_agents = 2) {
     ag.id = a * 10 + 1;
     ag.T_world_from_sensor = poses[a];
     for (std::size_t o = 0; o < cars.size(); ++o) {
-      if (a == 0 && o == 2) continue;  // hidden from the learner
+      if (o == 2 && (a == 0 || !hidden_car)) continue;  // hidden from the learner
       add_box_points(ag.cloud, cars[o], poses[a], rng, 60);
     }
     f.agents.push_back(std::move(ag));
   }
   for (std::size_t o = 0; o < cars.size(); ++o) {
+    if (o == 2 && !hidden_car) continue;
     core::Object obj;
     obj.id = static_cast<int>(o);
     obj.type = "car";
@@ -473,4 +475,96 @@ TEST(CpSharing, DetectFramesRecordsEveryFrame) {
     EXPECT_LE(fr.extra["sharing"]["latency_ms"].get<double>(), 100.0);
     EXPECT_EQ(fr.extra["sharing"]["cavs"].size(), 1u);
   }
+}
+
+namespace {
+
+/// BN running statistics as the exact average over `frames` (momentum = None, train mode, no
+/// gradients): a short training at momentum 0.01 leaves them far from the trained weights' (the
+/// same step as Training.LearningWorksTinyOverfitsToHighAp).
+void recompute_bn(CooperativeModel& cp, const std::vector<core::Frame>& frames) {
+  torch::NoGradGuard ng;
+  for (auto& m : cp->modules(/*include_self=*/false)) {
+    if (auto* bn1 = m->as<torch::nn::BatchNorm1dImpl>()) {
+      bn1->options.momentum(c10::nullopt);
+      bn1->reset_running_stats();
+    } else if (auto* bn2 = m->as<torch::nn::BatchNorm2dImpl>()) {
+      bn2->options.momentum(c10::nullopt);
+      bn2->reset_running_stats();
+    }
+  }
+  cp->train();
+  for (const auto& f : frames) (void)cp->encode({nn::cp_input(f)}, kRange, /*with_utility=*/false);
+  cp->eval();
+}
+
+/// The best BEV IoU of a detection with `target` and that detection's score.
+std::pair<double, double> best_match(const std::vector<nn::DetectedBox>& boxes, const core::Box3D& target) {
+  std::pair<double, double> best{0.0, 0.0};
+  for (const auto& d : boxes) {
+    const double iou = core::bev_iou(d.box, target);
+    if (iou > best.first) best = {iou, d.score};
+  }
+  return best;
+}
+
+}  // namespace
+
+// The CP model must really see more than the learner. Two training frames share the learner's
+// scan point for point; in one the CAV sees a car the learner has no point on, in the other that
+// car is absent. No function of the learner's view alone can tell them apart, so finding the car in
+// the first and nothing there in the second is only possible through the CAV's features.
+class TwinDataset : public SyntheticDataset {
+ public:
+  TwinDataset() : SyntheticDataset(2) {}
+  core::Frame frame(std::size_t i) const override {
+    core::Frame f = make_frame(100, 2, /*hidden_car=*/i == 0);
+    f.index = static_cast<int>(i);
+    return f;
+  }
+};
+
+TEST(CpTrain, LearnsACarOnlyTheOtherAgentSees) {
+  nn::set_torch_threads(0);
+  torch::manual_seed(7);
+  TwinDataset data;
+  auto config = tiny();
+  config.train.augment.enabled = false;
+  config.train.batch_size = 2;
+  config.train.lr = 0.003;
+  config.train.checkpoint_every_steps = 100000;
+  nn::CpTrainOptions o;
+  o.keep_min = o.keep_max = 1.0;  // share everything: this test is about fusion, not sparsity
+  nn::TrainRunOptions run;
+  run.epochs = 150;
+  run.out = temp_path("learn_cp.ckpt");
+  run.show_progress = false;
+  std::filesystem::remove(run.out);
+  const auto r = nn::train_cp(data, "train", config, o, run);
+  ASSERT_EQ(r.losses.size(), 150u);
+  EXPECT_LT(r.losses.back(), 0.3 * r.losses.front());
+
+  auto model = nn::load_cp_checkpoint(run.out).model;
+  const std::vector<core::Frame> frames{data.frame(0), data.frame(1)};
+  ASSERT_TRUE(frames[0].learner().cloud.size() == frames[1].learner().cloud.size() &&
+              std::equal(frames[0].learner().cloud.data(),
+                         frames[0].learner().cloud.data() + 4 * frames[0].learner().cloud.size(),
+                         frames[1].learner().cloud.data()));
+  recompute_bn(model, frames);
+  nn::CpDetector det(model);
+  const core::Frame& with = frames[0];
+  const core::Box3D hidden =
+      with.objects[2].box_world.transformed(with.learner().T_world_from_sensor.inverse());
+  ASSERT_TRUE(kRange.contains(hidden.x, hidden.y));
+  const auto [iou, score] = best_match(det.detect(with, kRange), hidden);
+  EXPECT_GE(iou, 0.5);
+  EXPECT_GE(score, 0.5);
+  const auto [iou_absent, score_absent] = best_match(det.detect(frames[1], kRange), hidden);
+  EXPECT_TRUE(iou_absent < 0.3 || score_absent < 0.3) << "IoU " << iou_absent << " score " << score_absent;
+  // The cars the learner sees are found in both.
+  for (const auto& f : frames) {
+    const core::Box3D seen = f.objects[0].box_world.transformed(f.learner().T_world_from_sensor.inverse());
+    EXPECT_GE(best_match(det.detect(f, kRange), seen).first, 0.5) << f.index;
+  }
+  std::filesystem::remove(run.out);
 }
