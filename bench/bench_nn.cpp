@@ -8,9 +8,12 @@
 #include <map>
 #include <random>
 
+#include "lde/core/error.hpp"
 #include "lde/data/open.hpp"
 #include "lde/eval/ground_truth.hpp"
 #include "lde/nn/config.hpp"
+#include "lde/nn/cp_model.hpp"
+#include "lde/nn/cp_sharing.hpp"
 #include "lde/nn/detector.hpp"
 #include "lde/nn/pillars.hpp"
 #include "lde/nn/pointpillars.hpp"
@@ -115,12 +118,48 @@ void BM_TargetAssignment(benchmark::State& state) {
   state.SetLabel(c.name + ", " + std::to_string(boxes.size()) + " boxes");
 }
 
+/// The first `v2xsim` test frame with 5 agents (the learner and 4 CAVs).
+const lde::core::Frame& five_agent_frame() {
+  static const lde::core::Frame frame = [] {
+    const auto dataset = lde::data::open_dataset("sim:v2xsim", {});
+    for (std::size_t i : dataset->split("test")) {
+      lde::core::Frame f = dataset->frame(i);
+      if (f.agents.size() == 5) return f;
+    }
+    throw lde::Error("bench_nn: no v2xsim test frame with 5 agents");
+  }();
+  return frame;
+}
+
+/// CP inference for one frame with 5 agents (encode all, utility maps, projection, attention
+/// fusion, decoder, NMS); argument 1: through the greedy planner under T = 300 ms (plan, encode,
+/// decode the packets).
+void BM_CpInference(benchmark::State& state) {
+  lde::nn::set_torch_threads(0);
+  torch::manual_seed(0);
+  lde::nn::CpDetector det(lde::nn::CooperativeModel(profile(0), lde::nn::FusionOptions{}));
+  const auto& frame = five_agent_frame();
+  lde::comm::SharingOptions so;
+  so.budget_ms = 300.0;
+  lde::nn::FeatureSharing sharing(so, lde::comm::ChannelOptions{});
+  const lde::nn::SharingHook hook = state.range(0) ? sharing.hook() : lde::nn::SharingHook{};
+  (void)det.detect(frame, kRange, hook);  // warm-up
+  for (auto _ : state) {
+    auto boxes = det.detect(frame, kRange, hook);
+    benchmark::DoNotOptimize(boxes.data());
+  }
+  state.SetItemsProcessed(state.iterations());  // frames/s
+  state.SetLabel(std::string("quick, 5 agents, ") + (state.range(0) ? "greedy T=300 ms" : "share all") +
+                 ", ms/frame = 1000 / items_per_second");
+}
+
 }  // namespace
 
 // Argument 0: quick, 1: paper.
 BENCHMARK(BM_Pillarize)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_TargetAssignment)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Inference)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->MinTime(2.0);
+BENCHMARK(BM_CpInference)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->MinTime(3.0);
 BENCHMARK(BM_TrainStep)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->MinTime(3.0);
 
 BENCHMARK_MAIN();
