@@ -158,6 +158,10 @@ int run(const EvalArgs& a) {
         sharing["cells_sent"].get<double>(), sharing["latency_ms"].get<double>(),
         sharing["max_latency_ms"].get<double>(), sharing["frames_over_budget"].get<std::size_t>(),
         ratio.is_null() ? "n/a" : fmt::format("{:.1f}%", 100.0 * ratio.get<double>()).c_str());
+    if (!sharing["utility_lp_ratio"].is_null()) {
+      std::printf("sharing utility / LP upper bound of problem (5): %.4f (worst frame %.4f)\n",
+                  sharing["utility_lp_ratio"].get<double>(), sharing["utility_lp_ratio_worst_frame"].get<double>());
+    }
   }
 
   if (!a.json_out.empty()) {

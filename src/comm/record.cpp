@@ -50,8 +50,8 @@ nlohmann::json summarize_records(const std::vector<nlohmann::json>& records, con
     return it->get<double>();
   };
   double packet = 0, request = 0, cells = 0, latency = 0, captured = 0, available = 0, cavs = 0;
-  double max_latency = 0;
-  std::size_t over = 0;
+  double max_latency = 0, lp_bound = 0, worst_lp_ratio = 1;
+  std::size_t over = 0, with_lp = 0;
   std::string policy;
   nlohmann::json budget;
   for (std::size_t i = 0; i < records.size(); ++i) {
@@ -66,6 +66,12 @@ nlohmann::json summarize_records(const std::vector<nlohmann::json>& records, con
     captured += number(r, i, "utility_captured");
     available += number(r, i, "utility_available");
     if (const auto c = r.find("cavs"); c != r.end() && c->is_array()) cavs += static_cast<double>(c->size());
+    if (r.contains("utility_lp_bound")) {
+      const double bound = number(r, i, "utility_lp_bound");
+      lp_bound += bound;
+      ++with_lp;
+      if (bound > 0) worst_lp_ratio = std::min(worst_lp_ratio, number(r, i, "utility_captured") / bound);
+    }
     if (i == 0) {
       policy = r.value("policy", std::string());
       budget = r.value("budget_ms", nlohmann::json());
@@ -75,7 +81,14 @@ nlohmann::json summarize_records(const std::vector<nlohmann::json>& records, con
     if (b != r.end() && b->is_number() && lat > b->get<double>() + 1e-9) ++over;
   }
   const double n = static_cast<double>(records.size());
+  nlohmann::json lp = nullptr, lp_worst = nullptr;
+  if (with_lp == records.size() && lp_bound > 0) {  // every frame has its bound
+    lp = captured / lp_bound;
+    lp_worst = worst_lp_ratio;
+  }
   return {{"frames", records.size()},
+          {"utility_lp_ratio", lp},
+          {"utility_lp_ratio_worst_frame", lp_worst},
           {"policy", policy},
           {"budget_ms", budget},
           {"cavs_per_frame", cavs / n},

@@ -4,12 +4,13 @@
 #include <span>
 #include <string>
 
+#include "lde/comm/mckp.hpp"
 #include "lde/core/error.hpp"
 
 namespace lde::nn {
 
-FeatureSharing::FeatureSharing(comm::SharingOptions sharing, comm::ChannelOptions channel)
-    : sharing_(std::move(sharing)), channel_(channel) {
+FeatureSharing::FeatureSharing(comm::SharingOptions sharing, comm::ChannelOptions channel, bool lp_bound)
+    : sharing_(std::move(sharing)), channel_(channel), lp_bound_(lp_bound) {
   comm::validate(sharing_);
   comm::validate(channel_);
 }
@@ -65,6 +66,7 @@ torch::Tensor FeatureSharing::operator()(const core::Frame& frame, AgentMaps& ma
     empty.policy = sharing_.policy;
     empty.budget_s = sharing_.budget_ms * 1e-3;
     last_ = comm::selection_record(empty, {});
+    if (lp_bound_) last_["utility_lp_bound"] = 0.0;
     return keep.to(device);
   }
   const comm::SharedFrame shared = comm::share_features(in, sharing_);
@@ -77,6 +79,11 @@ torch::Tensor FeatureSharing::operator()(const core::Frame& frame, AgentMaps& ma
   }
   maps.features = features.to(device, maps.features.scalar_type());
   last_ = comm::selection_record(shared.selection, links);
+  if (lp_bound_) {
+    last_["utility_lp_bound"] = std::isfinite(sharing_.budget_ms)
+                                    ? comm::lp_upper_bound(comm::build_instance(in, sharing_))
+                                    : shared.selection.utility_available;
+  }
   // A cell is sent whole; its grids outside the CAV's coverage carry zeros and are not fused.
   return keep.to(device).logical_and(maps.valid);
 }

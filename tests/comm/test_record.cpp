@@ -72,6 +72,16 @@ TEST(SharingRecord, SummaryAveragesFramesAndCountsOverruns) {
   EXPECT_EQ(sum["frames_over_budget"].get<int>(), 0);
   EXPECT_LE(sum["max_latency_ms"].get<double>(), 0.05 + 1e-12);
 
+  EXPECT_TRUE(sum["utility_lp_ratio"].is_null());  // no bounds recorded
+  auto bounded = recs;
+  for (std::size_t i = 0; i < bounded.size(); ++i) {
+    bounded[i]["utility_lp_bound"] = bounded[i]["utility_captured"].get<double>() * (i == 1 ? 2.0 : 1.0);
+  }
+  const auto sb = lc::summarize_records(bounded, "p.json");
+  const double c1 = recs[1]["utility_captured"].get<double>();
+  EXPECT_NEAR(sb["utility_lp_ratio"].get<double>(), captured / (captured + c1), 1e-12);
+  EXPECT_NEAR(sb["utility_lp_ratio_worst_frame"].get<double>(), 0.5, 1e-12);
+
   recs[2]["latency_ms"] = 0.2;  // a frame over its budget is counted, not hidden
   EXPECT_EQ(lc::summarize_records(recs, "p.json")["frames_over_budget"].get<int>(), 1);
   EXPECT_TRUE(lc::summarize_records({}, "p.json").is_null());

@@ -443,6 +443,24 @@ TEST(CpSharing, FullSendsEveryPositiveGapCellOnceAndFp32IsExact) {
   EXPECT_GT(rec["packet_bytes"].get<double>(), 0.0);
 }
 
+TEST(CpSharing, LpBoundIsRecordedAndBoundsTheGreedy) {
+  torch::manual_seed(4);
+  nn::CpDetector det(CooperativeModel(tiny(), active_fusion()));
+  const auto f = make_frame(6, 3);
+  comm::SharingOptions so;
+  so.budget_ms = 0.5;  // binds: a small part of what `full` sends
+  nn::FeatureSharing sharing(so, comm::ChannelOptions{}, /*lp_bound=*/true);
+  torch::NoGradGuard ng;
+  auto encoded = det.model()->encode({nn::cp_input(f)}, kRange);
+  (void)sharing(f, encoded[0]);
+  const auto& rec = sharing.last_record();
+  ASSERT_TRUE(rec.contains("utility_lp_bound"));
+  const double bound = rec["utility_lp_bound"].get<double>(), got = rec["utility_captured"].get<double>();
+  EXPECT_GT(got, 0.0);
+  EXPECT_GE(bound, got - 1e-9);
+  EXPECT_LT(got, rec["utility_available"].get<double>());
+}
+
 TEST(CpSharing, Fp16FeaturesAreRoundedOnTheWire) {
   torch::manual_seed(4);
   nn::CpDetector det(CooperativeModel(tiny(), active_fusion()));

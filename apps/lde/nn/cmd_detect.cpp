@@ -34,6 +34,7 @@ struct DetectArgs {
   std::uint64_t fading_seed = 0;
   bool no_fading = false;
   bool count_requests = false;
+  bool lp_bound = false;
   std::string data;
   std::string format;
   std::string split = "test";
@@ -86,6 +87,8 @@ lde::cli::Register reg{
       app.add_flag("--no-fading", a->no_fading, "|h|^2 = 1 instead of Rayleigh fading");
       app.add_flag("--count-requests", a->count_requests,
                    "Charge the learner's request packets against the budget too");
+      app.add_flag("--lp-bound", a->lp_bound,
+                   "Record each frame's LP upper bound of problem (5): the planner's optimality gap");
       app.add_option("--data", a->data, "Dataset: a directory or sim:PRESET[:SEED]")->required();
       app.add_option("--format", a->format, "Force a dataset reader; default: auto-detect");
       app.add_option("--split", a->split, "Split: train (= adaptation), val, test, all")->capture_default_str();
@@ -137,7 +140,7 @@ lde::cli::Register reg{
             lde::comm::ChannelOptions co;
             co.seed = a->fading_seed;
             co.rayleigh_fading = !a->no_fading;
-            lde::nn::FeatureSharing sharing(so, co);
+            lde::nn::FeatureSharing sharing(so, co, a->lp_bound);
             set = lde::nn::detect_frames_cp(detector, *dataset, indices, sharing);
             std::vector<nlohmann::json> records;
             for (const auto& f : set.frames) records.push_back(f.extra.at("sharing"));
@@ -149,6 +152,10 @@ lde::cli::Register reg{
                           sum["packet_bytes"].get<double>(), sum["cells_sent"].get<double>(),
                           sum["latency_ms"].get<double>(), sum["max_latency_ms"].get<double>(),
                           sum["utility_ratio"].is_null() ? 100.0 : 100.0 * sum["utility_ratio"].get<double>());
+              if (!sum["utility_lp_ratio"].is_null()) {
+                std::printf("utility / LP bound: %.4f over all frames, %.4f in the worst frame\n",
+                            sum["utility_lp_ratio"].get<double>(), sum["utility_lp_ratio_worst_frame"].get<double>());
+              }
             }
           }
           set.extra["detector"]["checkpoint"] = a->cp_model;

@@ -22,7 +22,9 @@ namespace lde::comm {
 /// Summary of per-frame records: {"frames", "policy", "budget_ms", "cavs_per_frame", and the
 /// per-frame means "packet_bytes", "request_bytes", "cells_sent", "latency_ms",
 /// "utility_captured", "utility_available", "utility_ratio" (Σ captured / Σ available, null when
-/// nothing was available), "max_latency_ms", "frames_over_budget"}. Throws DataError (`source`,
+/// nothing was available), "max_latency_ms", "frames_over_budget", and when every record has
+/// "utility_lp_bound": "utility_lp_ratio" (Σ captured / Σ bound) and
+/// "utility_lp_ratio_worst_frame" (else null)}. Throws DataError (`source`,
 /// "frames[i].sharing.<key>") for a record missing a number; null for no records.
 [[nodiscard]] nlohmann::json summarize_records(const std::vector<nlohmann::json>& records,
                                                const std::string& source);

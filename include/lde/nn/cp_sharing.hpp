@@ -17,8 +17,11 @@ namespace lde::nn {
 
 class FeatureSharing {
  public:
-  /// Validates both option sets (ConfigError naming the key).
-  FeatureSharing(comm::SharingOptions sharing, comm::ChannelOptions channel);
+  /// Validates both option sets (ConfigError naming the key). With `lp_bound` every record also
+  /// holds the LP-relaxation upper bound of problem (5) on the frame's maps
+  /// ("utility_lp_bound", comm::lp_upper_bound; = utility_available for T = ∞): the optimality
+  /// gap of the policy measured on real utility maps.
+  FeatureSharing(comm::SharingOptions sharing, comm::ChannelOptions channel, bool lp_bound = false);
 
   /// The SharingHook: keep masks N×H'×W' (row 0 = learner, all true); replaces maps.features of
   /// every CAV by what it decoded. Records the frame (last_record()).
@@ -38,6 +41,7 @@ class FeatureSharing {
  private:
   comm::SharingOptions sharing_;
   comm::ChannelOptions channel_;
+  bool lp_bound_ = false;
   nlohmann::json last_;
 };
 
