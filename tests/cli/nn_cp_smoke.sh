@@ -13,7 +13,8 @@ trap 'rm -rf "$tmp"' EXIT
   --out "$tmp/cp.pt" --threads 2 2>/dev/null | grep -q "CP checkpoint"
 
 for share in all greedy random where2comm full; do
-  "$lde" detect --cp-model "$tmp/cp.pt" --share "$share" --budget-ms 5 --data "$tmp/data" --split test \
+  budget=(--budget-ms 5); [[ $share == all || $share == full ]] && budget=()
+  "$lde" detect --cp-model "$tmp/cp.pt" --share "$share" "${budget[@]}" --data "$tmp/data" --split test \
     --out "$tmp/$share.json" 2>/dev/null >/dev/null
   grep -q "\"share\": *\"$share\"" "$tmp/$share.json"
 done
@@ -49,7 +50,9 @@ grep -q '"share": *"late"' "$tmp/late.json"
 
 # Usage errors (exit 2): both models, --share without a CP model, a bad budget.
 for args in "--model $tmp/model.pt --cp-model $tmp/cp.pt" "--model $tmp/model.pt --share greedy" \
-            "--cp-model $tmp/cp.pt --share greedy --budget-ms -3" "--cp-model $tmp/cp.pt --share late"; do
+            "--cp-model $tmp/cp.pt --share greedy --budget-ms -3" "--cp-model $tmp/cp.pt --share late" \
+            "--cp-model $tmp/cp.pt --share all --budget-ms 50" "--cp-model $tmp/cp.pt --share full --budget-ms 50" \
+            "--model $tmp/model.pt --cell 8"; do
   set +e
   # shellcheck disable=SC2086
   "$lde" detect $args --data "$tmp/data" --split test --out "$tmp/x.json" 2>"$tmp/err.txt"

@@ -74,21 +74,26 @@ lde::cli::Register reg{
       app.add_option("--share", a->share,
                      "With --cp-model: all, greedy, random, where2comm, full; late (needs --model)")
           ->check(CLI::IsMember({"all", "greedy", "random", "where2comm", "full", "late"}));
-      app.add_option("--budget-ms", a->budget_ms, "Latency budget T in ms for greedy/random/where2comm, or inf")
-          ->capture_default_str();
-      app.add_option("--cell", a->cell, "Sharing cell edge a_h = a_w in output grids")
-          ->capture_default_str()
-          ->check(CLI::PositiveNumber);
-      app.add_option("--wire-dtype", a->wire_dtype, "Feature dtype on the wire: fp32, fp16")
-          ->capture_default_str()
-          ->check(CLI::IsMember({"fp32", "fp16"}));
-      app.add_option("--share-seed", a->share_seed, "Seed of the random policy")->capture_default_str();
-      app.add_option("--fading-seed", a->fading_seed, "Seed of the Rayleigh fading")->capture_default_str();
-      app.add_flag("--no-fading", a->no_fading, "|h|^2 = 1 instead of Rayleigh fading");
-      app.add_flag("--count-requests", a->count_requests,
-                   "Charge the learner's request packets against the budget too");
-      app.add_flag("--lp-bound", a->lp_bound,
-                   "Record each frame's LP upper bound of problem (5): the planner's optimality gap");
+      auto* budget = app.add_option("--budget-ms", a->budget_ms,
+                                    "Latency budget T in ms for greedy/random/where2comm, or inf")
+                         ->capture_default_str();
+      std::vector<CLI::Option*> planner_options{budget};
+      planner_options.push_back(app.add_option("--cell", a->cell, "Sharing cell edge a_h = a_w in output grids")
+                                    ->capture_default_str()
+                                    ->check(CLI::PositiveNumber));
+      planner_options.push_back(app.add_option("--wire-dtype", a->wire_dtype, "Feature dtype on the wire: fp32, fp16")
+                                    ->capture_default_str()
+                                    ->check(CLI::IsMember({"fp32", "fp16"})));
+      planner_options.push_back(
+          app.add_option("--share-seed", a->share_seed, "Seed of the random policy")->capture_default_str());
+      planner_options.push_back(
+          app.add_option("--fading-seed", a->fading_seed, "Seed of the Rayleigh fading")->capture_default_str());
+      planner_options.push_back(app.add_flag("--no-fading", a->no_fading, "|h|^2 = 1 instead of Rayleigh fading"));
+      planner_options.push_back(app.add_flag("--count-requests", a->count_requests,
+                                             "Charge the learner's request packets against the budget too"));
+      planner_options.push_back(
+          app.add_flag("--lp-bound", a->lp_bound,
+                       "Record each frame's LP upper bound of problem (5): the planner's optimality gap"));
       app.add_option("--data", a->data, "Dataset: a directory or sim:PRESET[:SEED]")->required();
       app.add_option("--format", a->format, "Force a dataset reader; default: auto-detect");
       app.add_option("--split", a->split, "Split: train (= adaptation), val, test, all")->capture_default_str();
@@ -98,8 +103,19 @@ lde::cli::Register reg{
           ->capture_default_str()
           ->check(CLI::NonNegativeNumber);
       app.add_option("--device", a->device, "cpu, cuda, cuda:N")->capture_default_str();
-      return [a] {
+      return [a, planner_options, budget] {
         const bool late = a->share == "late";
+        const bool planned = a->share == "greedy" || a->share == "random" || a->share == "where2comm" ||
+                             a->share == "full";
+        for (const CLI::Option* opt : planner_options) {
+          // Sharing options without the planner would be silently ignored.
+          if (opt->count() > 0 && !planned) {
+            throw lde::UsageError(opt->get_name() + " applies to --share greedy, random, where2comm or full only");
+          }
+        }
+        if (a->share == "full" && budget->count() > 0) {
+          throw lde::UsageError("--budget-ms: --share full has no budget (T = inf)");
+        }
         if (late && a->model.empty()) throw lde::UsageError("--share late needs --model (the single-agent detector)");
         if (!late && a->model.empty() == a->cp_model.empty()) {
           throw lde::UsageError("give exactly one of --model and --cp-model");
