@@ -114,9 +114,13 @@ int run(const EvalArgs& a) {
     result.n_frames = frames.size();
     result.score_threshold = a.score_threshold;
     result.overall = lde::eval::label_quality(frames, {0.3, 0.5}, a.score_threshold);
+    const std::size_t counted =
+        result.overall.thresholds.empty() ? result.overall.n_detections : result.overall.thresholds.front().n_counted;
     std::printf("label quality over %zu frames: %zu labels%s, %zu ground-truth objects\n", result.n_frames,
                 result.overall.n_detections,
-                a.score_threshold ? fmt::format(" with score >= {:g}", *a.score_threshold).c_str() : "",
+                a.score_threshold
+                    ? fmt::format(", {} of them with score >= {:g}", counted, *a.score_threshold).c_str()
+                    : "",
                 result.overall.n_gt);
     for (const auto& t : result.overall.thresholds) {
       auto pct = [](const std::optional<double>& v) {
