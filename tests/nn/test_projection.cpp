@@ -125,7 +125,9 @@ TEST(Projection, TranslationMovesByWholeCellsWithTheRightSign) {
     for (std::int64_t k = 0; k < g.W; ++k) {
       const bool covered = j < g.H - 2 && k >= 3;
       EXPECT_EQ(p.valid[0][j][k].item<bool>(), covered) << j << "," << k;
-      if (!covered) EXPECT_EQ(p.values[0][0][j][k].item<float>(), 0.0f);
+      if (!covered) {
+        EXPECT_EQ(p.values[0][0][j][k].item<float>(), 0.0f);
+      }
     }
   }
 }
