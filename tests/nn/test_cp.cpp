@@ -9,6 +9,7 @@
 #include "lde/core/box.hpp"
 #include "lde/core/error.hpp"
 #include "lde/core/iou.hpp"
+#include "lde/nn/batchnorm.hpp"
 #include "lde/nn/checkpoint.hpp"
 #include "lde/nn/config.hpp"
 #include "lde/nn/cp_model.hpp"
@@ -502,15 +503,7 @@ namespace {
 /// same step as Training.LearningWorksTinyOverfitsToHighAp).
 void recompute_bn(CooperativeModel& cp, const std::vector<core::Frame>& frames) {
   torch::NoGradGuard ng;
-  for (auto& m : cp->modules(/*include_self=*/false)) {
-    if (auto* bn1 = m->as<torch::nn::BatchNorm1dImpl>()) {
-      bn1->options.momentum(c10::nullopt);
-      bn1->reset_running_stats();
-    } else if (auto* bn2 = m->as<torch::nn::BatchNorm2dImpl>()) {
-      bn2->options.momentum(c10::nullopt);
-      bn2->reset_running_stats();
-    }
-  }
+  ASSERT_GT(nn::reset_batchnorm_to_cumulative(*cp), 0);
   cp->train();
   for (const auto& f : frames) (void)cp->encode({nn::cp_input(f)}, kRange, /*with_utility=*/false);
   cp->eval();

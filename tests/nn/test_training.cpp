@@ -10,6 +10,7 @@
 
 #include "lde/core/error.hpp"
 #include "lde/eval/ap.hpp"
+#include "lde/nn/batchnorm.hpp"
 #include "lde/nn/checkpoint.hpp"
 #include "lde/nn/detector.hpp"
 #include "lde/nn/tensor.hpp"
@@ -157,15 +158,7 @@ TEST(Training, LearningWorksTinyOverfitsToHighAp) {
   auto loaded = lde::nn::load_checkpoint(dir / "model.pt");
   {
     torch::NoGradGuard ng;
-    for (auto& m : loaded.model->modules(/*include_self=*/false)) {
-      if (auto* bn1 = m->as<torch::nn::BatchNorm1dImpl>()) {
-        bn1->options.momentum(c10::nullopt);
-        bn1->reset_running_stats();
-      } else if (auto* bn2 = m->as<torch::nn::BatchNorm2dImpl>()) {
-        bn2->options.momentum(c10::nullopt);
-        bn2->reset_running_stats();
-      }
-    }
+    ASSERT_GT(lde::nn::reset_batchnorm_to_cumulative(*loaded.model), 0);
     loaded.model->train();
     const auto grid = lde::nn::pillar_grid(kRange, c);
     for (const auto& s : data) {
