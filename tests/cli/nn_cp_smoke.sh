@@ -52,7 +52,7 @@ grep -q '"share": *"late"' "$tmp/late.json"
 for args in "--model $tmp/model.pt --cp-model $tmp/cp.pt" "--model $tmp/model.pt --share greedy" \
             "--cp-model $tmp/cp.pt --share greedy --budget-ms -3" "--cp-model $tmp/cp.pt --share late" \
             "--cp-model $tmp/cp.pt --share all --budget-ms 50" "--cp-model $tmp/cp.pt --share full --budget-ms 50" \
-            "--model $tmp/model.pt --cell 8"; do
+            "--model $tmp/model.pt --cell 8" "--model $tmp/model.pt --cp-model $tmp/cp.pt --share late"; do
   set +e
   # shellcheck disable=SC2086
   "$lde" detect $args --data "$tmp/data" --split test --out "$tmp/x.json" 2>"$tmp/err.txt"

@@ -116,7 +116,9 @@ lde::cli::Register reg{
         if (a->share == "full" && budget->count() > 0) {
           throw lde::UsageError("--budget-ms: --share full has no budget (T = inf)");
         }
-        if (late && a->model.empty()) throw lde::UsageError("--share late needs --model (the single-agent detector)");
+        if (late && (a->model.empty() || !a->cp_model.empty())) {
+          throw lde::UsageError("--share late takes --model (the single-agent detector), not --cp-model");
+        }
         if (!late && a->model.empty() == a->cp_model.empty()) {
           throw lde::UsageError("give exactly one of --model and --cp-model");
         }
