@@ -242,6 +242,13 @@ core::Frame SimDataset::frame(std::size_t i) const {
       T.translation() += noise.translation();
       af.T_world_from_sensor = T;
     }
+    if (spec.kind == core::AgentKind::infrastructure && preset_->rsu_virtual_mount_m > 0) {
+      // Cast from the mast, written in the virtual LiDAR frame (Preset::rsu_virtual_mount_m).
+      const double drop = spec.lidar.mount_height_m - preset_->rsu_virtual_mount_m;
+      const auto dz = static_cast<float>(drop);
+      for (std::size_t k = 0; k < af.cloud.size(); ++k) af.cloud.xyzi[4 * k + 2] += dz;
+      af.T_world_from_sensor = af.T_world_from_sensor * Eigen::Translation3d(0.0, 0.0, -drop);
+    }
     if (spec.actor >= 0) af.box_world = w.actors[spec.actor].box(t);
     out.agents.push_back(std::move(af));
     hits.push_back(std::move(r.hits));

@@ -261,10 +261,17 @@ TEST(SimDataset, FrameContents) {
   EXPECT_EQ(f.agents[1].kind, core::AgentKind::infrastructure);
   EXPECT_FALSE(f.agents[1].box_world.has_value());
   ASSERT_TRUE(f.agents[0].box_world.has_value());
+  const Preset& p = ds.preset();
   for (const auto& a : f.agents) {
     EXPECT_GT(a.cloud.size(), 1000u);
+    // The RSU's cloud is in its virtual frame, the sensor rsu_mount − virtual_mount above it.
+    const Eigen::Vector3f sensor(
+        0.0F, 0.0F,
+        a.kind == core::AgentKind::infrastructure
+            ? static_cast<float>(a.lidar.mount_height_m - p.rsu_virtual_mount_m)
+            : 0.0F);
     for (std::size_t k = 0; k < a.cloud.size(); ++k) {
-      ASSERT_LE(a.cloud.point(k).norm(), a.lidar.range_m);
+      ASSERT_LE((a.cloud.point(k) - sensor).norm(), a.lidar.range_m + 1e-3);
       ASSERT_GE(a.cloud.intensity(k), 0.0f);
       ASSERT_LE(a.cloud.intensity(k), 1.0f);
     }
@@ -279,6 +286,41 @@ TEST(SimDataset, FrameContents) {
                            .norm();
   EXPECT_GT(shift, 0.0);
   EXPECT_LT(shift, 1.5);
+}
+
+TEST(SimDataset, RoadsideCloudIsInItsVirtualLidarFrame) {
+  // DAIR-V2X's convention: the RSU's cloud and pose are given in a frame at the vehicle LiDAR's
+  // height, so that the ground lies where a detector's pillar range [−3, 1) expects it. The mast
+  // is still 6 m high: the rays are cast from there, and the points stay where they hit.
+  SimOptions o = small("dair", 1, 2);
+  o.noise = false;
+  const SimDataset ds(o);
+  const core::Frame f = ds.frame(1);
+  const FrameWorld fw = ds.frame_world(1);
+  ASSERT_EQ(f.agents.size(), 2u);
+  const auto& rsu = f.agents[1];
+  ASSERT_EQ(rsu.kind, core::AgentKind::infrastructure);
+  EXPECT_DOUBLE_EQ(rsu.lidar.mount_height_m, 6.0);
+  EXPECT_NEAR(rsu.T_world_from_sensor.translation().z(), 1.9, 1e-9);
+  const Eigen::Isometry3d mast = fw.world->agents.back().rsu_pose;
+  EXPECT_NEAR((rsu.T_world_from_sensor.translation() - mast.translation()).head<2>().norm(), 0.0,
+              1e-9);
+  std::vector<float> z, world_z;
+  for (std::size_t k = 0; k < rsu.cloud.size(); ++k) {
+    z.push_back(rsu.cloud.point(k).z());
+    world_z.push_back(
+        static_cast<float>((rsu.T_world_from_sensor * rsu.cloud.point(k).cast<double>()).z()));
+  }
+  std::sort(z.begin(), z.end());
+  std::sort(world_z.begin(), world_z.end());
+  // Most returns are ground: at −1.9 in the virtual frame, at 0 in the world.
+  EXPECT_NEAR(z[z.size() / 4], -1.9, 0.1);
+  EXPECT_NEAR(world_z[world_z.size() / 4], 0.0, 0.1);
+  const auto in_pillar_range = static_cast<double>(std::count_if(
+      z.begin(), z.end(), [](float v) { return v >= -3.0F && v < 1.0F; }));
+  EXPECT_GT(in_pillar_range / static_cast<double>(z.size()), 0.5);
+  // The other presets have no RSU; nothing else moves.
+  EXPECT_EQ(preset("source").rsu_virtual_mount_m, 0.0);
 }
 
 TEST(SimWorld, VehicleSizesFollowThePresetTable) {

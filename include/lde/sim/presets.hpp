@@ -38,6 +38,12 @@ struct Preset {
   core::LidarSpec vehicle_lidar;
   core::LidarSpec rsu_lidar;       // used when roadside_unit
   double rsu_yaw_jitter_deg = 10;  // RSU heading around the intersection diagonal
+  /// Height above the ground of the frame the RSU's cloud and pose are given in (its "virtual
+  /// LiDAR", DAIR-V2X's convention): the physical sensor position lowered to this height, axes
+  /// unchanged. A detector's pillar range is set for a vehicle-mounted sensor (z ∈ [−3, 1) with
+  /// the ground near −1.9); in the physical frame of a 6 m mast the ground is at −6 and every car
+  /// falls below it. 0: the physical frame.
+  double rsu_virtual_mount_m = 0.0;
 
   // Pose noise on the broadcast poses of agents 1.. (dair: 0.2 m / 0.3°, DESIGN §5). The scan is
   // cast from the true pose; the learner's own pose is exact (its labels live in its frame).
