@@ -1,12 +1,10 @@
 #include "lde/nn/cp_model.hpp"
 
-#include <sstream>
-
+#include "archive.hpp"
 #include "lde/core/error.hpp"
 #include "lde/core/iou.hpp"
 #include "lde/core/log.hpp"
 #include "lde/core/progress.hpp"
-#include "lde/io/atomic_file.hpp"
 #include "lde/nn/cp_sharing.hpp"
 #include "lde/nn/pillars.hpp"
 
@@ -155,60 +153,27 @@ HeadOutput CooperativeModelImpl::fuse(const std::vector<AgentMaps>& maps,
 }
 
 // ---------------------------------------------------------------------------------------------
-// Checkpoints
+// Checkpoints (the PointPillars archive layout, src/nn/archive.hpp, plus the fusion options)
 
 namespace {
 
-constexpr const char* kKindKey = "lde_kind";
 constexpr const char* kKind = "lde-cp";
-constexpr const char* kFormatKey = "lde_format_version";
 constexpr std::int64_t kCpFormatVersion = 1;
-constexpr const char* kConfigKey = "lde_config";
+constexpr const char* kWhat = "CP model (lde train-cp)";
 constexpr const char* kFusionKey = "lde_fusion";
-constexpr const char* kModelKey = "model";
-constexpr const char* kOptimizerKey = "optimizer";
-constexpr const char* kStateKey = "train_state";
-
-torch::serialize::InputArchive open_archive(const std::filesystem::path& path) {
-  const std::string bytes = io::read_file(path);
-  if (bytes.empty()) throw DataError(path.string(), "", "empty checkpoint file");
-  torch::serialize::InputArchive ar;
-  try {
-    ar.load_from(bytes.data(), bytes.size(), torch::kCPU);
-  } catch (const std::exception&) {
-    throw DataError(path.string(), "", "not a readable LDE checkpoint (corrupt or truncated)");
-  }
-  return ar;
-}
-
-c10::IValue read_value(torch::serialize::InputArchive& ar, const std::string& key,
-                       const std::filesystem::path& path) {
-  c10::IValue v;
-  if (!ar.try_read(key, v)) throw DataError(path.string(), key, "missing from the checkpoint");
-  return v;
-}
-
-std::string kind_of(torch::serialize::InputArchive& ar) {
-  c10::IValue kind;
-  if (!ar.try_read(kKindKey, kind) || !kind.isString()) return "";
-  return kind.toStringRef();
-}
 
 }  // namespace
 
 std::string checkpoint_kind(const std::filesystem::path& path) {
-  auto ar = open_archive(path);
-  const std::string k = kind_of(ar);
-  if (k.empty()) throw DataError(path.string(), kKindKey, "not an LDE checkpoint");
+  auto ar = archive::open(path);
+  const std::string k = archive::kind_of(ar);
+  if (k.empty()) throw DataError(path.string(), archive::kKindKey, "not an LDE checkpoint");
   return k;
 }
 
 void save_cp_checkpoint(const std::filesystem::path& path, CooperativeModel& model,
                         torch::optim::Adam* optimizer, const TrainState* state) {
-  torch::serialize::OutputArchive ar;
-  ar.write(kKindKey, c10::IValue(std::string(kKind)));
-  ar.write(kFormatKey, c10::IValue(kCpFormatVersion));
-  ar.write(kConfigKey, c10::IValue(to_yaml(model->config())));
+  auto ar = archive::begin(kKind, kCpFormatVersion, model->config());
   {
     const FusionOptions& f = model->fusion_options();
     torch::serialize::OutputArchive fo;
@@ -217,74 +182,23 @@ void save_cp_checkpoint(const std::filesystem::path& path, CooperativeModel& mod
     fo.write("skip_single_locations", c10::IValue(f.skip_single_locations));
     ar.write(kFusionKey, fo);
   }
-  {
-    torch::serialize::OutputArchive m;
-    torch::NoGradGuard no_grad;
-    for (const auto& p : model->named_parameters()) m.write(p.key(), p.value().detach().cpu());
-    for (const auto& b : model->named_buffers()) m.write(b.key(), b.value().detach().cpu(), true);
-    ar.write(kModelKey, m);
-  }
-  if (optimizer) {
-    torch::serialize::OutputArchive o;
-    optimizer->save(o);
-    ar.write(kOptimizerKey, o);
-  }
-  if (state) {
-    torch::serialize::OutputArchive s;
-    s.write("epoch", c10::IValue(state->epoch));
-    s.write("step", c10::IValue(state->step));
-    s.write("step_in_epoch", c10::IValue(state->step_in_epoch));
-    s.write("rng_state", c10::IValue(state->rng_state));
-    s.write("last_loss", c10::IValue(state->last_loss));
-    ar.write(kStateKey, s);
-  }
-  std::ostringstream os;
-  ar.save_to(os);
-  if (!path.parent_path().empty()) {
-    std::error_code ec;
-    std::filesystem::create_directories(path.parent_path(), ec);
-  }
-  io::write_file_atomic(path, std::string_view(os.str()));
+  archive::finish_and_save(path, ar, *model, optimizer, state);
 }
 
 LoadedCpCheckpoint load_cp_checkpoint(const std::filesystem::path& path,
                                       const DetectorConfig* expected) {
-  auto ar = open_archive(path);
-  const std::string kind = kind_of(ar);
-  if (kind != kKind) {
-    throw DataError(path.string(), kKindKey,
-                    kind.empty() ? std::string("not an LDE checkpoint")
-                                 : "a '" + kind + "' checkpoint, not a CP model (lde train-cp)");
-  }
-  const auto version = read_value(ar, kFormatKey, path);
-  if (!version.isInt() || version.toInt() != kCpFormatVersion) {
-    throw DataError(path.string(), kFormatKey,
-                    "CP checkpoint format version is not " + std::to_string(kCpFormatVersion));
-  }
+  auto ar = archive::open(path);
   LoadedCpCheckpoint out;
-  const auto yaml = read_value(ar, kConfigKey, path);
-  if (!yaml.isString()) throw DataError(path.string(), kConfigKey, "must be a string");
-  try {
-    out.config = config_from_yaml(yaml.toStringRef(), path.string() + ":" + kConfigKey);
-  } catch (const ConfigError& e) {
-    throw DataError(path.string(), kConfigKey, std::string("stored config is invalid: ") + e.what());
-  }
-  if (expected && !expected->same_architecture(out.config)) {
-    throw DataError(path.string(), kConfigKey,
-                    "checkpoint holds a model of profile '" + out.config.name +
-                        "' whose architecture differs from profile '" + expected->name + "'");
-  }
+  out.config = archive::read_header(ar, path, kKind, kCpFormatVersion, kWhat);
+  archive::check_architecture(out.config, expected, path);
   torch::serialize::InputArchive fo;
   if (!ar.try_read(kFusionKey, fo)) throw DataError(path.string(), kFusionKey, "missing");
-  auto get = [&](torch::serialize::InputArchive& a, const std::string& section, const char* key) {
-    c10::IValue v;
-    if (!a.try_read(key, v)) throw DataError(path.string(), section + "." + key, "missing");
-    return v;
-  };
   try {
-    out.fusion.heads = static_cast<int>(get(fo, kFusionKey, "heads").toInt());
-    out.fusion.ffn_ratio = static_cast<int>(get(fo, kFusionKey, "ffn_ratio").toInt());
-    out.fusion.skip_single_locations = get(fo, kFusionKey, "skip_single_locations").toBool();
+    out.fusion.heads = static_cast<int>(archive::read_value(fo, "heads", path, kFusionKey).toInt());
+    out.fusion.ffn_ratio =
+        static_cast<int>(archive::read_value(fo, "ffn_ratio", path, kFusionKey).toInt());
+    out.fusion.skip_single_locations =
+        archive::read_value(fo, "skip_single_locations", path, kFusionKey).toBool();
   } catch (const c10::Error&) {
     throw DataError(path.string(), kFusionKey, "fusion options of the wrong type");
   }
@@ -293,53 +207,13 @@ LoadedCpCheckpoint load_cp_checkpoint(const std::filesystem::path& path,
   } catch (const ConfigError& e) {
     throw DataError(path.string(), kFusionKey, std::string("invalid fusion options: ") + e.what());
   }
-  torch::serialize::InputArchive m;
-  if (!ar.try_read(kModelKey, m)) throw DataError(path.string(), kModelKey, "missing model weights");
-  {
-    torch::NoGradGuard no_grad;
-    auto load_into = [&](const std::string& name, torch::Tensor& target, bool is_buffer) {
-      torch::Tensor t;
-      if (!m.try_read(name, t, is_buffer)) {
-        throw DataError(path.string(), std::string(kModelKey) + "." + name, "missing tensor");
-      }
-      if (t.sizes() != target.sizes() || t.scalar_type() != target.scalar_type()) {
-        throw DataError(path.string(), std::string(kModelKey) + "." + name,
-                        "tensor shape/type does not match the stored config");
-      }
-      target.copy_(t);
-    };
-    for (auto& p : out.model->named_parameters()) load_into(p.key(), p.value(), false);
-    for (auto& b : out.model->named_buffers()) load_into(b.key(), b.value(), true);
-  }
-  out.model->eval();
-  torch::serialize::InputArchive s;
-  if (ar.try_read(kStateKey, s)) {
-    TrainState st;
-    try {
-      st.epoch = get(s, kStateKey, "epoch").toInt();
-      st.step = get(s, kStateKey, "step").toInt();
-      st.step_in_epoch = get(s, kStateKey, "step_in_epoch").toInt();
-      st.rng_state = get(s, kStateKey, "rng_state").toStringRef();
-      st.last_loss = get(s, kStateKey, "last_loss").toDouble();
-    } catch (const c10::Error&) {
-      throw DataError(path.string(), kStateKey, "training state of the wrong type");
-    }
-    out.state = st;
-  }
+  archive::load_module(ar, *out.model, path);
+  out.state = archive::read_train_state(ar, path);
   return out;
 }
 
 void load_cp_optimizer_state(const std::filesystem::path& path, torch::optim::Adam& optimizer) {
-  auto ar = open_archive(path);
-  torch::serialize::InputArchive o;
-  if (!ar.try_read(kOptimizerKey, o)) {
-    throw DataError(path.string(), kOptimizerKey, "no optimizer state (not a training checkpoint)");
-  }
-  try {
-    optimizer.load(o);
-  } catch (const c10::Error&) {
-    throw DataError(path.string(), kOptimizerKey, "optimizer state does not fit this model");
-  }
+  archive::load_optimizer(path, optimizer);
 }
 
 // ---------------------------------------------------------------------------------------------

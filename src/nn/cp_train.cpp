@@ -163,8 +163,7 @@ TrainResult train_cp(const core::Dataset& dataset, const std::string& split,
   torch::optim::Adam optimizer(model->parameters(),
                                torch::optim::AdamOptions(tc.lr).weight_decay(tc.weight_decay));
   if (resumed) {
-    load_cp_optimizer_state(o.out, optimizer);
-    detail::move_optimizer_state(optimizer, o.device);
+    detail::restore_optimizer(optimizer, o, state);
   }
 
   const core::BevRange range = options.ground_truth.range;

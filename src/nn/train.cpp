@@ -116,8 +116,7 @@ TrainResult train_detector(const SampleSource& samples, const DetectorConfig& co
   torch::optim::Adam optimizer(
       model->parameters(), torch::optim::AdamOptions(tc.lr).weight_decay(tc.weight_decay));
   if (resumed) {
-    load_optimizer_state(o.out, optimizer);
-    detail::move_optimizer_state(optimizer, o.device);
+    detail::restore_optimizer(optimizer, o, state);
   }
 
   const BevGrid grid = pillar_grid(o.range, config);

@@ -21,6 +21,7 @@
 
 #include "lde/core/error.hpp"
 #include "lde/core/log.hpp"
+#include "archive.hpp"
 #include "lde/core/progress.hpp"
 #include "lde/nn/pointpillars.hpp"
 #include "lde/nn/train.hpp"
@@ -68,6 +69,28 @@ inline void move_optimizer_state(torch::optim::Adam& opt, const torch::Device& d
   }
 }
 
+/// Restores the Adam state of the run being resumed (`o.out`) onto `o.device`, and its learning
+/// rate: LibTorch's archive keeps the moments but not the rate, so the rate is in the TrainState —
+/// `o.resume_lr` (--resume --lr: a step decay) replaces it. Sets state.lr to the rate in use.
+inline void restore_optimizer(torch::optim::Adam& opt, const TrainRunOptions& o, TrainState& state) {
+  archive::load_optimizer(o.out, opt);
+  move_optimizer_state(opt, o.device);
+  auto& first = static_cast<torch::optim::AdamOptions&>(opt.param_groups().at(0).options());
+  double lr = first.lr();
+  if (o.resume_lr) {
+    lr = *o.resume_lr;
+    log().info("resumed at lr {:g} (--lr; the run had {:g})", lr, state.lr);
+  } else if (state.lr > 0) {
+    lr = state.lr;
+    log().info("resumed at the run's lr {:g}", lr);
+  } else {
+    log().warn("{} predates the stored learning rate; continuing at the profile's lr {:g}",
+               o.out.string(), lr);
+  }
+  for (auto& g : opt.param_groups()) static_cast<torch::optim::AdamOptions&>(g.options()).lr(lr);
+  state.lr = lr;
+}
+
 /// What differs between the trainers.
 template <class Batch>
 struct LoopSpec {
@@ -95,6 +118,7 @@ TrainResult run_loop(const LoopSpec<Batch>& spec, torch::optim::Adam& optimizer,
                      const TrainRunOptions& o, TrainState state, std::mt19937_64& rng,
                      std::chrono::steady_clock::time_point t_start) {
   const std::size_t n = spec.samples, bs = spec.batch_size;
+  if (state.lr <= 0) state.lr = tc.lr;  // a fresh run (a resumed one was set by restore_optimizer)
   const auto steps_per_epoch = static_cast<std::int64_t>((n + bs - 1) / bs);
   const std::int64_t total_steps = steps_per_epoch * o.epochs;
   TrainResult result;
@@ -151,7 +175,8 @@ TrainResult run_loop(const LoopSpec<Batch>& spec, torch::optim::Adam& optimizer,
       epoch_loss += loss_v;
       ++epoch_steps;
       StepReport rep{epoch, state.step, loss_v, loss.cls.item<double>(), loss.box.item<double>(),
-                     loss.dir.item<double>(), loss.num_positive};
+                     loss.dir.item<double>(), loss.num_positive,
+                     static_cast<torch::optim::AdamOptions&>(optimizer.param_groups().at(0).options()).lr()};
       if (o.on_step) o.on_step(rep);
       progress.set_status(fmt::format("epoch {}/{} loss {:.4f} (cls {:.3f} box {:.3f} dir {:.3f})",
                                       epoch + 1, o.epochs, loss_v, rep.cls, rep.box, rep.dir));

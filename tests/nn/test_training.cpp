@@ -241,6 +241,37 @@ TEST(Training, ResumeContinuesWithTheSameLosses) {
   fs::remove_all(dir);
 }
 
+TEST(Training, ResumeKeepsTheStoredLearningRateUnlessOneIsGiven) {
+  // LibTorch's Adam archive keeps the moments, not the rate: the TrainState does. A resumed run
+  // keeps its rate (not the profile's); TrainRunOptions::resume_lr (--resume --lr) replaces it.
+  auto c = tiny();
+  c.train.lr = 1e-3;
+  const auto data = frames(4, 70, 2);
+  const lde::nn::VectorSamples samples(data);
+  const fs::path dir = temp_dir("resume_lr");
+  const fs::path ck = dir / "m.pt";
+  auto stored_lr = [&] { return lde::nn::load_checkpoint(ck).state.value().lr; };
+  std::vector<double> used;  // the optimizer's rate at every step
+  auto o = run_options(ck, 5);
+  o.on_step = [&](const lde::nn::StepReport& r) { used.push_back(r.lr); };
+  o.max_steps = 1;
+  (void)lde::nn::train_detector(samples, c, o);
+  EXPECT_DOUBLE_EQ(stored_lr(), 1e-3);
+  auto profile_changed = c;
+  profile_changed.train.lr = 7e-3;  // a plain resume ignores the profile's rate
+  o.resume = true;
+  o.max_steps = 2;
+  (void)lde::nn::train_detector(samples, profile_changed, o);
+  EXPECT_DOUBLE_EQ(stored_lr(), 1e-3);
+  o.max_steps = 3;
+  o.resume_lr = 2e-4;
+  const auto r = lde::nn::train_detector(samples, c, o);
+  EXPECT_EQ(r.state.step, 3);
+  EXPECT_DOUBLE_EQ(stored_lr(), 2e-4);
+  EXPECT_EQ(used, (std::vector<double>{1e-3, 1e-3, 2e-4}));
+  fs::remove_all(dir);
+}
+
 TEST(Training, StopFlagSavesAndReturns) {
   auto c = tiny();
   const auto data = frames(4, 60, 2);

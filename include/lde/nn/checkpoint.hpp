@@ -24,6 +24,7 @@ struct TrainState {
   std::int64_t step_in_epoch = 0;  // steps of the current (incomplete) epoch already done
   std::string rng_state;         // the trainer's std::mt19937_64 state (text)
   double last_loss = 0;          // loss of the last step
+  double lr = 0;                 // learning rate of the run (0: not recorded — older checkpoints)
 };
 
 /// Saves model (+ optimizer and state when given) atomically to `path`; throws IoError.

@@ -79,6 +79,7 @@ struct StepReport {
   std::int64_t step = 0;   // 1-based global step just done
   double loss = 0, cls = 0, box = 0, dir = 0;
   std::int64_t num_positive = 0;
+  double lr = 0;  // the optimizer's learning rate at this step
 };
 
 struct TrainRunOptions {
@@ -89,6 +90,8 @@ struct TrainRunOptions {
   core::BevRange range;               // detection range = grid of the training frames
   std::int64_t max_steps = 0;         // stop (with a checkpoint) after this global step; 0 = none
   double max_seconds = 0;             // stop (with a checkpoint) after this wall time; 0 = none
+  std::optional<double> resume_lr;    // with `resume`: replaces the learning rate stored with the
+                                      //   optimizer state (else the resumed run keeps its own)
   bool show_progress = true;          // lde::Progress bar/lines
   const std::atomic<bool>* stop = nullptr;     // set (e.g. by SIGINT): save and return
   std::function<void(const StepReport&)> on_step;  // called after every step
