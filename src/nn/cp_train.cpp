@@ -137,26 +137,15 @@ TrainResult train_cp(const core::Dataset& dataset, const std::string& split,
   if (options.limit > 0 && indices.size() > options.limit) indices.resize(options.limit);
   const std::size_t n = indices.size();
   if (n == 0) throw UsageError("train-cp: no frames in split '" + split + "'");
-  if (o.epochs < 1) throw UsageError("train-cp: --epochs must be >= 1");
-  if (o.out.empty()) throw UsageError("train-cp: no output checkpoint path");
   const auto t_start = std::chrono::steady_clock::now();
   const auto& tc = config.train;
-  torch::manual_seed(tc.seed);
-
   TrainState state;
-  std::mt19937_64 rng(tc.seed);
-  bool resumed = false;
-  if (o.resume) {
-    if (!std::filesystem::exists(o.out)) throw UsageError("--resume: no checkpoint at " + o.out.string());
-    LoadedCpCheckpoint ck = load_cp_checkpoint(o.out, &config);
-    if (!ck.state) throw DataError(o.out.string(), "train_state", "not a training checkpoint");
-    state = *ck.state;
-    if (!state.rng_state.empty()) detail::rng_from_string(rng, state.rng_state, o.out);
-    model = ck.model;
-    resumed = true;
-    log().info("resuming {} at epoch {} step {} (last loss {:.4f})", o.out.string(), state.epoch,
-               state.step, state.last_loss);
-  }
+  std::mt19937_64 rng;
+  const auto resumed = detail::begin_run("train-cp", n, config, o, state, rng,
+                                         [](const auto& path, const DetectorConfig* expected) {
+                                           return load_cp_checkpoint(path, expected);
+                                         });
+  if (resumed) model = resumed->model;
   if (!model) model = CooperativeModel(config, options.fusion);
   model->to(o.device);
   model->train();

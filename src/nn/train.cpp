@@ -86,30 +86,15 @@ TrainResult train_detector(const SampleSource& samples, const DetectorConfig& co
                            const TrainRunOptions& o, PointPillars model) {
   validate(config, "train config");
   const std::size_t n = samples.size();
-  if (n == 0) throw UsageError("train: no training samples");
-  if (o.epochs < 1) throw UsageError("train: --epochs must be >= 1");
-  if (o.out.empty()) throw UsageError("train: no output checkpoint path");
   const auto t_start = std::chrono::steady_clock::now();
   const auto& tc = config.train;
-  torch::manual_seed(tc.seed);
-
   TrainState state;
-  std::mt19937_64 rng(tc.seed);
-  std::optional<LoadedCheckpoint> resumed;
-  if (o.resume) {
-    if (!std::filesystem::exists(o.out)) {
-      throw UsageError("--resume: no checkpoint at " + o.out.string());
-    }
-    resumed = load_checkpoint(o.out, &config);
-    if (!resumed->state) {
-      throw DataError(o.out.string(), "train_state", "not a training checkpoint (no training state)");
-    }
-    state = *resumed->state;
-    if (!state.rng_state.empty()) detail::rng_from_string(rng, state.rng_state, o.out);
-    model = resumed->model;
-    log().info("resuming {} at epoch {} step {} (last loss {:.4f})", o.out.string(), state.epoch,
-               state.step, state.last_loss);
-  }
+  std::mt19937_64 rng;
+  const auto resumed = detail::begin_run("train", n, config, o, state, rng,
+                                         [](const auto& path, const DetectorConfig* expected) {
+                                           return load_checkpoint(path, expected);
+                                         });
+  if (resumed) model = resumed->model;
   if (!model) model = PointPillars(config);
   model->to(o.device);
   model->train();

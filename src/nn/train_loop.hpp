@@ -9,9 +9,11 @@
 #include <chrono>
 #include <cmath>
 #include <cstdint>
+#include <filesystem>
 #include <functional>
 #include <future>
 #include <numeric>
+#include <optional>
 #include <random>
 #include <sstream>
 #include <string>
@@ -67,6 +69,32 @@ inline void move_optimizer_state(torch::optim::Adam& opt, const torch::Device& d
     st.exp_avg_sq(st.exp_avg_sq().to(device));
     if (st.max_exp_avg_sq().defined()) st.max_exp_avg_sq(st.max_exp_avg_sq().to(device));
   }
+}
+
+/// The start every trainer shares: checks the run options, seeds LibTorch and the trainer's RNG
+/// from the profile and, with `o.resume`, loads the checkpoint at `o.out` through `load`
+/// (load_checkpoint or load_cp_checkpoint, which refuse another architecture), restoring the
+/// training state and the RNG. Returns the loaded checkpoint when resuming.
+template <class Load>
+auto begin_run(const std::string& what, std::size_t samples, const DetectorConfig& config,
+               const TrainRunOptions& o, TrainState& state, std::mt19937_64& rng, Load&& load)
+    -> std::optional<decltype(load(o.out, &config))> {
+  if (samples == 0) throw UsageError(what + ": no training samples");
+  if (o.epochs < 1) throw UsageError(what + ": --epochs must be >= 1");
+  if (o.out.empty()) throw UsageError(what + ": no output checkpoint path");
+  torch::manual_seed(config.train.seed);
+  rng.seed(config.train.seed);
+  if (!o.resume) return std::nullopt;
+  if (!std::filesystem::exists(o.out)) throw UsageError("--resume: no checkpoint at " + o.out.string());
+  auto ck = load(o.out, &config);
+  if (!ck.state) {
+    throw DataError(o.out.string(), "train_state", "not a training checkpoint (no training state)");
+  }
+  state = *ck.state;
+  if (!state.rng_state.empty()) rng_from_string(rng, state.rng_state, o.out);
+  log().info("resuming {} at epoch {} step {} (last loss {:.4f})", o.out.string(), state.epoch,
+             state.step, state.last_loss);
+  return ck;
 }
 
 /// Restores the Adam state of the run being resumed (`o.out`) onto `o.device`, and its learning
