@@ -5,7 +5,8 @@
 #      and a rendered frame of each;
 #   2. pretrains the learner's PointPillars (`quick`) on `source` (time-boxed, resumable);
 #   3. evaluates it on the `source`, `v2xsim` and `dair` test splits: the domain gap;
-#   4. trains the collaborative-perception model from it on `source` (time-boxed, resumable) and
+#   4. trains the collaborative-perception model from it on `source` (time-boxed, a step decay of
+#      the learning rate, resumable) and
 #      compares single-agent, late fusion and CP with greedy feature sharing under T = 300 ms on
 #      the `v2xsim` test split, against the learner's and any agent's ground truth;
 #   5. CP pseudo labels on the v2xsim adaptation split through the FoV filter: label recall and
@@ -52,10 +53,15 @@ done
 "$lde" render sim:v2xsim --split test --frame 12 --pred "$out/det_v2xsim.json" --out "$out/det_v2xsim.png"
 
 step "4/6 collaborative perception (quick) from that detector, for up to $cp_minutes min"
+# A step decay (docs/results.md: at the pretraining rate throughout, CP training damaged the
+# detector's boxes): two thirds of the time at the profile's lr 0.002 from the single-agent
+# checkpoint, the last third resumed at 0.0002. A rerun continues at 0.0002.
 cp=$out/cp_quick_source.pt
-init=(--init "$model"); [[ -f $cp ]] && init=(--resume)
-"$lde" train-cp --data sim:source --profile quick --epochs 200 --max-minutes "$cp_minutes" \
-  --out "$cp" "${init[@]}"
+cp_train=("$lde" train-cp --data sim:source --profile quick --epochs 200 --out "$cp")
+if [[ ! -f $cp ]]; then
+  "${cp_train[@]}" --init "$model" --max-minutes "$(awk -v m="$cp_minutes" 'BEGIN { print m * 2 / 3 }')"
+fi
+"${cp_train[@]}" --resume --lr 0.0002 --max-minutes "$(awk -v m="$cp_minutes" 'BEGIN { print m / 3 }')"
 v2x=(--data sim:v2xsim --split test --limit "$eval_frames")
 "$lde" detect --model "$model" "${v2x[@]}" --out "$out/cp_single.json"
 "$lde" detect --model "$model" --share late "${v2x[@]}" --out "$out/cp_late.json"
