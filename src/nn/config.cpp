@@ -1,5 +1,6 @@
 #include "lde/nn/config.hpp"
 
+#include <fmt/format.h>
 #include <yaml-cpp/yaml.h>
 
 #include <cmath>
@@ -77,7 +78,7 @@ void validate(const DetectorConfig& c, const std::string& src) {
           "needs one per block");
   int cumulative = 1;
   for (std::size_t i = 0; i < n; ++i) {
-    const std::string idx = "[" + std::to_string(i) + "]";
+    const std::string idx = fmt::format("[{}]", i);  // not "[" + to_string: GCC 12 -Wstringop-overflow false positive
     require(b.layer_nums[i] >= 0, src, "backbone.layer_nums" + idx, "must be >= 0");
     require(b.layer_strides[i] >= 1, src, "backbone.layer_strides" + idx, "must be >= 1");
     require(b.num_filters[i] >= 1, src, "backbone.num_filters" + idx, "must be >= 1");

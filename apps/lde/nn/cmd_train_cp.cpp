@@ -56,7 +56,9 @@ lde::cli::Register reg{
         lde::nn::CooperativeModel model{nullptr};
         if (!a->resume) model = lde::nn::initial_cp_model(a->init, config, a->cp.fusion);
         lde::log().info("lde train-cp: {} split {}, profile {}, init {}, {} threads, device {}", a->data,
-                        a->split, config.name, a->init.empty() ? "fresh" : a->init, threads, device.str());
+                        a->split, config.name,
+                        a->resume ? "--resume " + a->out : a->init.empty() ? std::string("fresh") : a->init,
+                        threads, device.str());
 
         return lde::cli::train::run(*a, config, lde::cli::train::run_options(*a, device), "CP checkpoint",
                                     [&](const lde::nn::TrainRunOptions& r) {
