@@ -25,6 +25,11 @@ cp_minutes=${LDE_DEMO_CP_MINUTES:-15}
 eval_frames=${LDE_DEMO_EVAL_FRAMES:-75}
 label_frames=${LDE_DEMO_LABEL_FRAMES:-100}
 
+# LibTorch's OpenMP threads spin between parallel regions unless told to wait passively: on 2
+# cores spinning competes with the data loader and pillarization threads (measured: CP inference
+# 10 %, CP training 7 % faster with passive; docs/results.md).
+export OMP_WAIT_POLICY=${OMP_WAIT_POLICY:-passive}
+
 bash "$root/scripts/setup.sh"
 LDE_BUILD_DIR=${LDE_BUILD_DIR:-$root/build} bash "$root/scripts/build.sh" -DLDE_BUILD_TESTS=OFF
 lde=${LDE_BUILD_DIR:-$root/build}/lde
