@@ -21,9 +21,9 @@
 
 #include <torch/torch.h>
 
+#include "archive.hpp"
 #include "lde/core/error.hpp"
 #include "lde/core/log.hpp"
-#include "archive.hpp"
 #include "lde/core/progress.hpp"
 #include "lde/nn/pointpillars.hpp"
 #include "lde/nn/train.hpp"
