@@ -212,10 +212,6 @@ LoadedCpCheckpoint load_cp_checkpoint(const std::filesystem::path& path,
   return out;
 }
 
-void load_cp_optimizer_state(const std::filesystem::path& path, torch::optim::Adam& optimizer) {
-  archive::load_optimizer(path, optimizer);
-}
-
 // ---------------------------------------------------------------------------------------------
 // Inference
 

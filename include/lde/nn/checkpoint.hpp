@@ -44,8 +44,8 @@ struct LoadedCheckpoint {
 LoadedCheckpoint load_checkpoint(const std::filesystem::path& path,
                                  const DetectorConfig* expected = nullptr);
 
-/// Restores the Adam state saved in `path` into `optimizer` (built over the model's parameters).
-/// Throws DataError when the checkpoint has none.
+/// Restores the Adam state saved in `path` (a PointPillars or CP training checkpoint) into
+/// `optimizer` (built over the model's parameters). Throws DataError when the checkpoint has none.
 void load_optimizer_state(const std::filesystem::path& path, torch::optim::Adam& optimizer);
 
 /// Reads only the config stored in a checkpoint.

@@ -116,8 +116,6 @@ struct LoadedCpCheckpoint {
 /// version, or of another architecture than `expected` (when given).
 LoadedCpCheckpoint load_cp_checkpoint(const std::filesystem::path& path,
                                       const DetectorConfig* expected = nullptr);
-/// Restores the Adam state of a CP training checkpoint.
-void load_cp_optimizer_state(const std::filesystem::path& path, torch::optim::Adam& optimizer);
 
 /// "lde-cp", "lde-pointpillars", ... (the archive's kind); throws like load_cp_checkpoint.
 std::string checkpoint_kind(const std::filesystem::path& path);
