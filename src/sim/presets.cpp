@@ -86,7 +86,7 @@ Preset make_dair() {
   // DAIR-V2X gives the infrastructure cloud in a "virtual LiDAR" frame whose ground lies where a
   // vehicle LiDAR's does (its infrastructure-only detectors use the vehicle range z ∈ [−3, 1] and
   // the car anchor at z −1.78): the RSU's cloud is written at the vehicle mount, 1.9 m.
-  p.rsu_virtual_mount_m = 1.9;
+  p.rsu_virtual_mount_m = p.vehicle_lidar.mount_height_m;
   p.pose_noise_xy_m = 0.2;  // pose noise 0.2 m / 0.3° (DESIGN §5)
   p.pose_noise_yaw_deg = 0.3;
   // car/van/truck/bus mix (DESIGN §5; shares and sizes are not in the table: typical Chinese urban
