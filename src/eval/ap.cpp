@@ -52,36 +52,6 @@ void check_frame(const EvalFrame& f, std::size_t i, bool scores_required) {
   }
 }
 
-// Greedy matching of one frame at one IoU threshold (caluclate_tp_fp). `iou` is the row-major
-// detection × gt matrix; returns TP flags in `order`.
-std::vector<char> match_frame(const std::vector<double>& iou, std::size_t n_gt,
-                              const std::vector<std::size_t>& order, double threshold) {
-  std::vector<char> taken(n_gt, 0);
-  std::vector<char> tp;
-  tp.reserve(order.size());
-  for (std::size_t d : order) {
-    // The best still-free ground truth; the first one on ties (OpenCOOD pops np.argmax from
-    // the list of remaining boxes, which keeps their original order).
-    std::size_t best = n_gt;
-    double best_iou = -1.0;
-    for (std::size_t g = 0; g < n_gt; ++g) {
-      if (taken[g]) continue;
-      const double v = iou[d * n_gt + g];
-      if (v > best_iou) {
-        best_iou = v;
-        best = g;
-      }
-    }
-    if (best == n_gt || best_iou < threshold) {
-      tp.push_back(0);
-    } else {
-      tp.push_back(1);
-      taken[best] = 1;
-    }
-  }
-  return tp;
-}
-
 std::vector<EvalFrame> restrict_to_band(std::span<const EvalFrame> frames,
                                         const DistanceBand& band) {
   std::vector<EvalFrame> out(frames.size());
@@ -115,7 +85,7 @@ Metrics compute(std::span<const EvalFrame> frames, const std::vector<double>& th
     };
     for (std::size_t d : order) n_counted += counted(d) ? 1 : 0;
     for (std::size_t t = 0; t < nt; ++t) {
-      const std::vector<char> tp = match_frame(iou, f.gt.size(), order, thresholds[t]);
+      const std::vector<char> tp = greedy_match(iou, f.gt.size(), order, thresholds[t]);
       for (std::size_t r = 0; r < order.size(); ++r) {
         const std::size_t d = order[r];
         if (counted(d)) tp_counted[t] += tp[r];
@@ -161,6 +131,36 @@ void validate_score_threshold(std::optional<double> s) {
 }
 
 }  // namespace
+
+// Greedy matching of one frame at one IoU threshold (caluclate_tp_fp). `iou` is the row-major
+// detection × gt matrix; returns TP flags in `order`.
+std::vector<char> greedy_match(const std::vector<double>& iou, std::size_t n_gt,
+                              const std::vector<std::size_t>& order, double threshold) {
+  std::vector<char> taken(n_gt, 0);
+  std::vector<char> tp;
+  tp.reserve(order.size());
+  for (std::size_t d : order) {
+    // The best still-free ground truth; the first one on ties (OpenCOOD pops np.argmax from
+    // the list of remaining boxes, which keeps their original order).
+    std::size_t best = n_gt;
+    double best_iou = -1.0;
+    for (std::size_t g = 0; g < n_gt; ++g) {
+      if (taken[g]) continue;
+      const double v = iou[d * n_gt + g];
+      if (v > best_iou) {
+        best_iou = v;
+        best = g;
+      }
+    }
+    if (best == n_gt || best_iou < threshold) {
+      tp.push_back(0);
+    } else {
+      tp.push_back(1);
+      taken[best] = 1;
+    }
+  }
+  return tp;
+}
 
 bool DistanceBand::contains(const core::Box3D& b) const {
   const double d = std::hypot(b.x, b.y);

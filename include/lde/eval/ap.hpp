@@ -100,6 +100,12 @@ void validate(const EvalOptions& options);
                                     const std::vector<double>& iou_thresholds = {0.3, 0.5},
                                     std::optional<double> score_threshold = std::nullopt);
 
+/// Greedy matching of one frame at one IoU threshold (OpenCOOD caluclate_tp_fp): `iou` is the
+/// row-major detection × ground-truth BEV IoU matrix, `order` the detections in rank order; the
+/// TP flag of each detection in that order.
+std::vector<char> greedy_match(const std::vector<double>& iou, std::size_t n_gt,
+                               const std::vector<std::size_t>& order, double threshold);
+
 /// VOC all-point interpolated AP (OpenCOOD voc_ap) of a recall/precision curve, in rank order.
 double voc_ap(std::span<const double> recall, std::span<const double> precision);
 

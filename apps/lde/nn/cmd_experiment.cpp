@@ -1,0 +1,96 @@
+// lde experiment: the paper's tables on the simulator in one command (DESIGN §12). Prints the plan
+// (stages, how many are cached, an estimate), runs what is not cached with progress, and writes
+// OUT/tables.md, OUT/results.json and OUT/report.html. Killed or stopped, the same command
+// continues where it stopped; --max-minutes stops it resumably.
+#include <csignal>
+#include <cstdio>
+
+#include "../command.hpp"
+#include "train_options.hpp"
+#include "lde/experiment/config.hpp"
+#include "lde/experiment/runner.hpp"
+#include "lde/nn/tensor.hpp"
+
+namespace {
+
+using lde::cli::train::g_stop;
+using lde::cli::train::on_sigint;
+
+struct ExperimentArgs {
+  std::string config;
+  std::string out;
+  bool dry_run = false;
+  bool retrain = false;
+  std::string models;
+  int threads = 0;
+  std::string device = "cpu";
+  double max_minutes = 0;
+};
+
+int run(const ExperimentArgs& a) {
+  using namespace lde;
+  const experiment::ExperimentConfig config = experiment::load_experiment_config(a.config);
+  experiment::RunOptions o;
+  o.out = a.out;
+  o.dry_run = a.dry_run;
+  o.retrain = a.retrain;
+  o.models_dir = a.models;
+  o.threads = nn::set_torch_threads(a.threads);
+  o.device = nn::parse_device(a.device);
+  o.max_seconds = a.max_minutes * 60;
+  g_stop.store(false);
+  o.stop = &g_stop;
+  auto previous = std::signal(SIGINT, on_sigint);
+  experiment::RunSummary s;
+  try {
+    s = experiment::run_experiment(config, o);
+  } catch (...) {
+    std::signal(SIGINT, previous);
+    throw;
+  }
+  std::signal(SIGINT, previous);
+  if (a.dry_run) return 0;
+  if (!s.tables.empty()) {
+    // Table I on the terminal: the first table of tables.md.
+    std::FILE* f = std::fopen(s.tables.c_str(), "r");
+    if (f) {
+      char line[4096];
+      bool in_table = false;
+      while (std::fgets(line, sizeof line, f)) {
+        const std::string l = line;
+        if (l.rfind("### Table I:", 0) == 0) in_table = true;
+        else if (l.rfind("### Table", 0) == 0 && in_table) break;
+        if (in_table) std::fputs(line, stdout);
+      }
+      std::fclose(f);
+    }
+  }
+  if (!s.stopped.empty()) {
+    std::printf("experiment %s stopped (%s) after %d stages in %.0f s; to continue, run the same command again. "
+                "Partial tables: %s, report %s\n",
+                config.name.c_str(), s.stopped.c_str(), s.ran, s.seconds, s.tables.c_str(), s.report.c_str());
+    return g_stop.load() ? 130 : 0;
+  }
+  std::printf("experiment %s done: %d stages run, %.0f s; tables %s, results %s, report %s\n", config.name.c_str(), s.ran,
+              s.seconds, s.tables.c_str(), s.results.c_str(), s.report.c_str());
+  return 0;
+}
+
+lde::cli::Register reg{
+    "experiment", "Regenerate the paper's tables on the simulator (content-addressed, resumable stages)",
+    [](CLI::App& app) {
+      auto a = std::make_shared<ExperimentArgs>();
+      app.add_option("--config", a->config, "Experiment file (configs/experiments/*.yaml)")->required();
+      app.add_option("--out", a->out, "Output directory (store/, tables.md, results.json, report.html)")->required();
+      app.add_flag("--dry-run", a->dry_run, "Print the plan (stages, cached, estimate) and stop");
+      app.add_flag("--retrain", a->retrain, "Train the source detector and the CP model even where models/ ships them");
+      app.add_option("--models", a->models, "Directory of shipped models with manifest.json (default: ../../models from the config)");
+      app.add_option("--threads", a->threads, "LibTorch threads (0: all cores)")->capture_default_str()->check(CLI::NonNegativeNumber);
+      app.add_option("--device", a->device, "cpu, cuda, cuda:N")->capture_default_str();
+      app.add_option("--max-minutes", a->max_minutes, "Stop resumably after this wall time (0: none)")
+          ->capture_default_str()
+          ->check(CLI::NonNegativeNumber);
+      return [a] { return run(*a); };
+    }};
+
+}  // namespace

@@ -1,0 +1,61 @@
+#pragma once
+// The experiment runner (DESIGN §12): every stage of an experiment — simulated datasets, source
+// pretraining (setups), the CP teacher, each method's pseudo labels, each adaptation run, each
+// evaluation — is an artefact under OUT/store/<kind>/<key>/, the key a hash of everything that
+// produced it (its options and the keys of its inputs). A stage is complete when its done.json
+// (written last, atomically) lists its files with their sizes and checksums and they still match;
+// a corrupted artefact is detected and recomputed. So a killed run (kill -9 included) resumes
+// where it stopped — training and adaptation even within the stage, from their checkpoints — a
+// rerun recomputes nothing, and a changed option recomputes only what depends on it.
+//
+// Outputs in OUT: tables.md (Tables I–V in the paper's layout), results.json (every run's test
+// AP, curves, label quality, intervals), report.html (self-contained), figures/*.png.
+
+#include <atomic>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include <torch/torch.h>
+
+#include "lde/experiment/config.hpp"
+
+namespace lde::experiment {
+
+struct RunOptions {
+  std::filesystem::path out;
+  bool dry_run = false;   // print the plan only
+  bool retrain = false;   // train the source detector and the CP model even where models/ has them
+  std::filesystem::path models_dir;  // shipped models (manifest.json); empty: ../../models from the config
+  int threads = 0;        // LibTorch threads (0: all cores)
+  torch::Device device = torch::kCPU;
+  double max_seconds = 0;  // stop (resumably) after this wall time; 0: none
+  bool show_progress = true;
+  const std::atomic<bool>* stop = nullptr;  // set by SIGINT: stop at the next checkpoint
+};
+
+struct PlannedStage {
+  std::string kind;   // data, source, cp, labels, adapt, eval
+  std::string key;    // 16 hex digits
+  std::string name;   // what it is, for people
+  std::string state;  // "cached", "shipped", "partial" (a checkpoint to resume) or "to run"
+  double estimate_s = 0;
+};
+
+struct RunSummary {
+  std::vector<PlannedStage> plan;
+  int ran = 0;             // stages computed by this call
+  bool complete = false;   // every stage done and the outputs written from all of them
+  std::string stopped;     // why it stopped early ("time box", "interrupted"), empty otherwise
+  double seconds = 0;
+  std::filesystem::path tables, results, report;
+};
+
+/// The plan as text: one line per stage (state, kind, name), then the counts and the estimate.
+std::string format_plan(const std::vector<PlannedStage>& plan);
+
+/// Runs (or with dry_run only plans) the experiment. The tables, results.json and report.html are
+/// written from every finished run, also when the run stops early (cells not yet run show "…").
+RunSummary run_experiment(const ExperimentConfig& config, const RunOptions& options);
+
+}  // namespace lde::experiment
