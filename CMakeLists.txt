@@ -130,6 +130,10 @@ if(LDE_WITH_TORCH)
   target_link_libraries(lde_nn PUBLIC lde_core ${TORCH_LIBRARIES} PRIVATE yaml-cpp)
   target_compile_options(lde_nn PRIVATE ${LDE_WARNINGS})
   target_precompile_headers(lde_nn PUBLIC ${CMAKE_SOURCE_DIR}/include/lde/nn/torch_pch.hpp)
+  # The profiles of the source tree, for a build folder outside it (src/nn/config.cpp only, so
+  # that the other torch files keep their flags and their ccache entries).
+  set_property(SOURCE ${CMAKE_SOURCE_DIR}/src/nn/config.cpp APPEND PROPERTY
+               COMPILE_DEFINITIONS LDE_SOURCE_CONFIG_DIR="${CMAKE_SOURCE_DIR}/configs")
   # Debian's LibTorch logs through glog (libc10 links it): src/nn/torch_log.cpp initialises it
   # quietly and sinks it into lde::log(). A LibTorch built without glog needs none.
   find_package(glog CONFIG QUIET)
@@ -158,6 +162,13 @@ if(LDE_WITH_TORCH)
   # "created and used with different settings of -fpie"), so every TU parsed torch in full.
   target_precompile_headers(lde PRIVATE ${CMAKE_SOURCE_DIR}/include/lde/nn/torch_pch.hpp)
 endif()
+
+# Installed like a C++ tool: PREFIX/bin/lde, PREFIX/share/lde/{configs,models}; lde finds its
+# profiles there (src/nn/config.cpp), lde experiment the shipped models beside the configs.
+include(GNUInstallDirs)
+install(TARGETS lde RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(DIRECTORY ${CMAKE_SOURCE_DIR}/configs/ DESTINATION ${CMAKE_INSTALL_DATADIR}/lde/configs)
+install(DIRECTORY ${CMAKE_SOURCE_DIR}/models/ DESTINATION ${CMAKE_INSTALL_DATADIR}/lde/models)
 
 # ---------------------------------------------------------------------------------------------
 if(LDE_BUILD_TESTS)

@@ -275,11 +275,20 @@ DetectorConfig load_config(const std::filesystem::path& path) {
 std::filesystem::path profiles_dir() {
   namespace fs = std::filesystem;
   if (const char* env = std::getenv("LDE_CONFIG_DIR"); env && *env) return fs::path(env) / "profiles";
-  // Walk up from the executable, then from the working directory, to a configs/profiles folder.
-  std::vector<fs::path> starts;
   std::error_code ec;
   const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
+  // Installed (cmake --install: PREFIX/bin/lde, PREFIX/share/lde/configs), then a checkout or
+  // build folder below the executable, then the source tree this binary was built from (a build
+  // folder elsewhere, run from anywhere), then the working directory's.
+  if (!ec) {
+    const fs::path installed = exe.parent_path().parent_path() / "share" / "lde" / "configs" / "profiles";
+    if (fs::is_directory(installed, ec)) return installed;
+  }
+  std::vector<fs::path> starts;
   if (!ec) starts.push_back(exe.parent_path());
+#ifdef LDE_SOURCE_CONFIG_DIR
+  starts.push_back(fs::path(LDE_SOURCE_CONFIG_DIR).parent_path());
+#endif
   starts.push_back(fs::current_path(ec));
   for (fs::path dir : starts) {
     for (int up = 0; up < 6 && !dir.empty(); ++up) {
