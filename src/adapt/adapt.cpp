@@ -354,7 +354,9 @@ AdaptResult adapt_detector(Method method, const AdaptInputs& in, const AdaptOpti
   auto adapt_idx = in.target->split("train");
   if (o.limit > 0 && adapt_idx.size() > o.limit) adapt_idx.resize(o.limit);
   if (adapt_idx.empty()) throw UsageError(in.target_name + " has no adaptation (train) frames");
-  auto val_idx = in.target->split(o.val_split);
+  // The val split only when it is evaluated (--no-val runs on data without one).
+  std::vector<std::size_t> val_idx;
+  if (o.eval_each_epoch) val_idx = in.target->split(o.val_split);
   if (o.val_limit > 0 && val_idx.size() > o.val_limit) val_idx.resize(o.val_limit);
 
   const auto record_path = with_suffix(in.out, ".json");

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Crash safety of `lde train` and `lde train-cp` (issue 15): kill -9 at seeded random moments, then
+# Crash safety of `lde train`, `lde train-cp` and `lde adapt` (issue 15): kill -9 at seeded random moments, then
 # `--resume` (or a fresh rerun when the kill came before the first checkpoint). The finished
 # checkpoint must hold exactly the tensors of an uninterrupted run (model and Adam state), and a
 # checkpoint left by a kill must be loadable (the resume loads it; a torn file would be exit 3).
@@ -84,4 +84,9 @@ run_kills() {  # run_kills NAME EXACT ARGS...: reference run, then $kills killed
 run_kills train 1 train "${common[@]}"
 # train-cp starts from the single-agent model trained above.
 run_kills train-cp "${LDE_CRASH_CP_EXACT:-0}" train-cp "${common[@]}" --init "$T/train-ref.pt"
+# lde adapt from that detector (its config checkpoints every step): self-training, whose labels are
+# regenerated during the run (OUT.st.json), and LDE on the CP model above (its labels made first).
+adapt_common=(--model "$T/train-ref.pt" --data "$T/data" --epochs 3 --batch-size 1 --threads 1 --lr 1e-4 --no-val)
+run_kills adapt-st 1 adapt --method st "${adapt_common[@]}"
+run_kills adapt-lde 1 adapt --method lde --cp-model "$T/train-cp-ref.pt" "${adapt_common[@]}"
 exit $fail
