@@ -650,11 +650,15 @@ void Runner::plan() {
     r.variant = v;
     return run_index(r);
   };
-  // Table I: every method × domain × setup × seed.
-  for (const auto& [d, data] : c_.domains) {
-    for (const auto& s : c_.setups) {
-      for (Method m : c_.methods) {
-        for (auto seed : c_.seeds) {
+  // Table I: every method × domain × setup × seed, in the order a partial run is most useful in:
+  // seed by seed, the focus setup first (Tables III–V use it too).
+  std::vector<std::string> setups{c_.tables.focus_setup};
+  for (const auto& s : c_.setups)
+    if (s != c_.tables.focus_setup) setups.push_back(s);
+  for (auto seed : c_.seeds) {
+    for (const auto& [d, data] : c_.domains) {
+      for (const auto& s : setups) {
+        for (Method m : c_.methods) {
           const int i = make(d, s, m, seed, base);
           auto& cell = table1_[{d, s, m}];
           if (std::find(cell.begin(), cell.end(), i) == cell.end()) cell.push_back(i);
