@@ -1,6 +1,6 @@
 # The README's main job: Table I for v2xsim · setup 2 with the shipped models (models/, see
-# docs/models.md), on a reduced v2xsim domain: 30 sequences × 4 frames (96 adaptation frames,
-# 12 val, 12 test — the preset's default is 30 × 25). Nothing is trained but the adaptation runs;
+# docs/models.md), on a reduced v2xsim domain: 60 sequences × 3 frames (144 adaptation frames,
+# 18 val, 18 test in 6 sequences each — the preset's default is 30 × 25). Nothing is trained but the adaptation runs;
 # about 10 minutes on 2 cores. configs/experiments/paper.yaml is the full matrix.
 name: demo
 profile: quick
@@ -19,7 +19,7 @@ cp:
     - {lr: 0.0005, steps: 1648}
     - {lr: 0.0001, steps: 1100}
 domains:
-  v2xsim: {preset: v2xsim, seed: 0, sequences: 30, frames: 4}
+  v2xsim: {preset: v2xsim, seed: 0, sequences: 60, frames: 3}
 setups: [setup2]
 methods: [pretrained, st, cp4adaptation, lde, lde-full, upper-bound]
 adapt: {epochs: 10, lr: 1.0e-5}

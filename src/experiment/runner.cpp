@@ -285,7 +285,7 @@ int Runner::data_stage(const SimData& d) {
   s.key = digest(s.what);
   s.name = fmt::format("simulate {} seed {} ({} sequences × {} frames)", so.preset, so.seed, so.sequences,
                        so.frames_per_sequence);
-  s.estimate_s = 0.45 * so.sequences * so.frames_per_sequence;
+  s.estimate_s = 0.06 * so.sequences * so.frames_per_sequence;  // measured: 120 v2xsim frames in 7 s
   s.run = [this, so](const fs::path& dir) -> std::vector<std::string> {
     sim::SimOptions opt = so;
     opt.threads = o_.threads;
