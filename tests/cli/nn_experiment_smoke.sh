@@ -80,9 +80,12 @@ for round in 1 2; do
   sleep "$delay"
   kill -9 $pid 2>/dev/null
   wait $pid 2>/dev/null
-  echo "     killed after ${delay}s ($(grep -c '\] stage ' "$T/killed.log") stages started)"
+  finished=$(find "$T/mini_b/store" -name done.json 2>/dev/null | wc -l)
+  echo "     killed after ${delay}s ($(grep -c '\] stage ' "$T/killed.log") stages started, $finished finished)"
   check "mini resumed (round $round)" 0 "experiment mini done" -- \
     "$lde" experiment --config "$T/mini.yaml" --out "$T/mini_b" --threads 1
+  # Nothing finished before the kill is redone: the resumed plan counts them as cached.
+  grep -qE "stages: $finished cached" "$T/out" || { echo "FAIL resumed run redid finished stages"; grep "stages:" "$T/out"; fail=1; }
   cmp -s "$T/mini_a/results.json" "$T/mini_b/results.json" || {
     echo "FAIL resumed results.json differs from the uninterrupted one"; diff <(python3 -m json.tool "$T/mini_a/results.json") \
       <(python3 -m json.tool "$T/mini_b/results.json") | head -20; fail=1; }
