@@ -136,6 +136,25 @@ if(LDE_WITH_TORCH)
   if(glog_FOUND)
     target_link_libraries(lde_nn PRIVATE glog::glog)
   endif()
+
+  # Data-parallel training (src/nn/distributed.cpp): c10d's ProcessGroupGloo, which Debian's LibTorch
+  # exports and links against Debian's libgloo.so.0; its header includes Gloo's, which come with
+  # libgloo-dev (the same gloo snapshot). Optional: without them the build works and distributed
+  # options fail with a clear error.
+  find_path(LDE_GLOO_INCLUDE_DIR gloo/config.h)
+  find_library(LDE_GLOO_LIBRARY gloo)
+  find_file(LDE_C10D_GLOO_HEADER torch/csrc/distributed/c10d/ProcessGroupGloo.hpp PATHS ${TORCH_INCLUDE_DIRS})
+  if(LDE_GLOO_INCLUDE_DIR AND LDE_GLOO_LIBRARY AND LDE_C10D_GLOO_HEADER)
+    set(LDE_HAVE_GLOO ON)
+    # Per source, not on the target: the torch PCH (and ccache) of every other file stays as it is.
+    set_source_files_properties(${CMAKE_SOURCE_DIR}/src/nn/distributed.cpp
+                                PROPERTIES COMPILE_DEFINITIONS LDE_HAVE_GLOO=1)
+    target_link_libraries(lde_nn PRIVATE ${LDE_GLOO_LIBRARY})
+    message(STATUS "Distributed training: c10d/Gloo (${LDE_GLOO_LIBRARY})")
+  else()
+    set(LDE_HAVE_GLOO OFF)
+    message(STATUS "Distributed training: off (no libgloo-dev headers; see scripts/setup.sh)")
+  endif()
 endif()
 
 # ---------------------------------------------------------------------------------------------
@@ -157,6 +176,10 @@ if(LDE_WITH_TORCH)
   # Its own torch PCH: REUSE_FROM lde_nn is rejected by GCC (-fPIC library vs -fPIE executable:
   # "created and used with different settings of -fpie"), so every TU parsed torch in full.
   target_precompile_headers(lde PRIVATE ${CMAKE_SOURCE_DIR}/include/lde/nn/torch_pch.hpp)
+  if(LDE_HAVE_GLOO)
+    set_source_files_properties(${CMAKE_SOURCE_DIR}/apps/lde/cmd_launch.cpp
+                                PROPERTIES COMPILE_DEFINITIONS LDE_HAVE_GLOO=1)
+  endif()
 endif()
 
 # ---------------------------------------------------------------------------------------------

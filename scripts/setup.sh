@@ -6,6 +6,8 @@ set -euo pipefail
 packages=(
   build-essential cmake ninja-build ccache pkg-config git
   libtorch-dev            # LibTorch 1.13 (CPU): tensors, autograd, optimisers (nn, adapt)
+  libgloo-dev             # Gloo headers for c10d's ProcessGroupGloo: data-parallel training
+                          #   (LibTorch links the same libgloo0 snapshot; optional at build time)
   libopenblas0-pthread    # without it Debian's LibTorch uses the reference BLAS (~4x slower)
   libgoogle-glog-dev      # LibTorch logs through glog; lde_nn sinks it into lde::log() (torch_log.cpp)
   libeigen3-dev           # geometry

@@ -39,6 +39,7 @@ void finish_and_save(const std::filesystem::path& path, torch::serialize::Output
     s.write("rng_state", c10::IValue(state->rng_state));
     s.write("last_loss", c10::IValue(state->last_loss));
     s.write("lr", c10::IValue(state->lr));
+    s.write("world_size", c10::IValue(state->world_size));
     ar.write(kStateKey, s);
   }
   std::ostringstream os;
@@ -148,6 +149,8 @@ std::optional<TrainState> read_train_state(torch::serialize::InputArchive& ar,
     st.last_loss = read_value(s, "last_loss", path, kStateKey).toDouble();
     c10::IValue lr;  // absent in checkpoints written before the rate was recorded
     if (s.try_read("lr", lr)) st.lr = lr.toDouble();
+    c10::IValue world;  // absent before data-parallel training
+    if (s.try_read("world_size", world)) st.world_size = world.toInt();
   } catch (const c10::Error&) {
     throw DataError(path.string(), kStateKey, "training state of the wrong type");
   }

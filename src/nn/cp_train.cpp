@@ -172,11 +172,12 @@ TrainResult train_cp(const core::Dataset& dataset, const std::string& split,
   spec.progress = "train-cp " + config.name;
   spec.samples = n;
   spec.batch_size = bs;
-  spec.prepare = [&dataset, &indices, &config, &grid, &anchors, &options, n, bs](
+  spec.prepare = [&dataset, &indices, &config, &grid, &anchors, &options, bs](
                      std::int64_t s, const detail::EpochPlan& plan) {
     PreparedCpBatch pb;
     std::vector<AnchorTargets> targets;
-    const std::size_t end = std::min(n, static_cast<std::size_t>(s + 1) * bs);
+    // plan.order is this rank's shard when training data-parallel.
+    const std::size_t end = std::min(plan.order.size(), static_cast<std::size_t>(s + 1) * bs);
     for (std::size_t q = static_cast<std::size_t>(s) * bs; q < end; ++q) {
       CpSample sample = cp_sample(dataset.frame(indices[plan.order[q]]), options.ground_truth);
       std::mt19937_64 frame_rng(plan.seed[q]);

@@ -123,11 +123,12 @@ TrainResult train_detector(const SampleSource& samples, const DetectorConfig& co
   spec.progress = "train " + config.name;
   spec.samples = n;
   spec.batch_size = bs;
-  spec.prepare = [&samples, &config, &grid, &anchors, n, bs](std::int64_t s, const detail::EpochPlan& plan) {
+  spec.prepare = [&samples, &config, &grid, &anchors, bs](std::int64_t s, const detail::EpochPlan& plan) {
     PreparedBatch pb;
     std::vector<Pillars> pillars;
     std::vector<AnchorTargets> targets;
-    const std::size_t end = std::min(n, static_cast<std::size_t>(s + 1) * bs);
+    // plan.order is this rank's shard when training data-parallel.
+    const std::size_t end = std::min(plan.order.size(), static_cast<std::size_t>(s + 1) * bs);
     for (std::size_t q = static_cast<std::size_t>(s) * bs; q < end; ++q) {
       TrainSample sample = samples.sample(plan.order[q]);
       if (config.train.augment.enabled) {

@@ -25,6 +25,7 @@
 #include "lde/core/error.hpp"
 #include "lde/core/log.hpp"
 #include "lde/core/progress.hpp"
+#include "lde/nn/distributed.hpp"
 #include "lde/nn/pointpillars.hpp"
 #include "lde/nn/train.hpp"
 
@@ -60,6 +61,36 @@ inline EpochPlan plan_epoch(std::size_t n, std::mt19937_64& rng) {
   p.seed.resize(n);
   for (auto& s : p.seed) s = rng();
   return p;
+}
+
+/// Data parallel (o.distributed): the part of the epoch's plan this rank reads, DistributedSampler's
+/// shard of the one seeded order every rank draws (a sample keeps its position's seed).
+inline EpochPlan shard_plan(EpochPlan plan, const Distributed* dist) {
+  if (!dist) return plan;
+  EpochPlan shard;
+  for (const auto q : shard_positions(plan.order.size(), dist->rank(), dist->world_size())) {
+    shard.order.push_back(plan.order[q]);
+    shard.seed.push_back(plan.seed[q]);
+  }
+  return shard;
+}
+
+/// Before the first step: a mid-epoch checkpoint continues only with the world size that wrote it;
+/// every rank resumes at the same step, then takes rank 0's parameters.
+inline void join_ranks(Distributed* dist, const std::vector<torch::Tensor>& parameters,
+                       TrainState& state, const TrainRunOptions& o) {
+  const std::int64_t world = dist ? dist->world_size() : 1;
+  if (state.step_in_epoch > 0 && state.world_size != world) {
+    throw UsageError(fmt::format("--resume: {} stopped mid-epoch with {} rank(s); resume it with the "
+                                 "same world size, not {}",
+                                 o.out.string(), state.world_size, world));
+  }
+  state.world_size = world;
+  if (!dist) return;
+  dist->check_same(state.step, "the step to resume at (--resume: the same checkpoint on every rank?)");
+  dist->check_same(static_cast<std::int64_t>(std::hash<std::string>{}(state.rng_state)),
+                   "the resumed RNG state (--resume: the same checkpoint on every rank?)");
+  dist->broadcast(parameters);
 }
 
 inline void move_optimizer_state(torch::optim::Adam& opt, const torch::Device& device) {
@@ -147,7 +178,8 @@ TrainResult run_loop(const LoopSpec<Batch>& spec, torch::optim::Adam& optimizer,
                      std::chrono::steady_clock::time_point t_start, torch::nn::Module* model) {
   const std::size_t n = spec.samples, bs = spec.batch_size;
   if (state.lr <= 0) state.lr = tc.lr;  // a fresh run (a resumed one was set by restore_optimizer)
-  const auto steps_per_epoch = static_cast<std::int64_t>((n + bs - 1) / bs);
+  const std::size_t n_rank = o.distributed ? shard_positions(n, 0, o.distributed->world_size()).size() : n;
+  const auto steps_per_epoch = static_cast<std::int64_t>((n_rank + bs - 1) / bs);
   const std::int64_t total_steps = steps_per_epoch * o.epochs;
   TrainResult result;
   auto elapsed = [&] {
@@ -161,11 +193,22 @@ TrainResult run_loop(const LoopSpec<Batch>& spec, torch::optim::Adam& optimizer,
   Progress progress(spec.progress,
                     static_cast<std::size_t>(std::max<std::int64_t>(0, last_step - state.step)),
                     progress_options);
-  auto stop_reason = [&] {
+  auto local_stop_reason = [&] {
     if (o.stop && o.stop->load()) return StopReason::stop_requested;
     if (o.max_steps > 0 && state.step >= o.max_steps) return StopReason::max_steps;
     if (o.max_seconds > 0 && elapsed() >= o.max_seconds) return StopReason::time_box;
     return StopReason::completed;
+  };
+  // Data parallel: every rank stops after the same step (a rank stopped by another one's limit
+  // reports it as a stop request).
+  auto stop_reason = [&] {
+    const StopReason why = local_stop_reason();
+    if (!o.distributed) return why;
+    const bool any = o.distributed->any(why != StopReason::completed);
+    return any && why == StopReason::completed ? StopReason::stop_requested : why;
+  };
+  auto save = [&](const TrainState& s) {
+    if (!o.distributed || o.distributed->is_main()) spec.save(s);
   };
   auto diverged = [&](const std::string& what_is, double v, std::future<Batch>& next) {
     if (next.valid()) next.wait();
@@ -174,10 +217,11 @@ TrainResult run_loop(const LoopSpec<Batch>& spec, torch::optim::Adam& optimizer,
                  o.out.string());
   };
 
+  join_ranks(o.distributed, parameters, state, o);
   for (std::int64_t epoch = state.epoch; epoch < o.epochs; ++epoch) {
     if (o.on_epoch_begin) o.on_epoch_begin(EpochEvent{epoch, state.step, state.step_in_epoch, model});
     const std::string epoch_rng = rng_to_string(rng);
-    const EpochPlan plan = plan_epoch(n, rng);
+    const EpochPlan plan = shard_plan(plan_epoch(n, rng), o.distributed);
     const std::int64_t first = state.step_in_epoch;
     auto prepare = [&spec, &plan](std::int64_t s) { return spec.prepare(s, plan); };
 
@@ -193,9 +237,14 @@ TrainResult run_loop(const LoopSpec<Batch>& spec, torch::optim::Adam& optimizer,
 
       optimizer.zero_grad();
       LossBreakdown loss = spec.loss(batch);
-      const double loss_v = loss.total.item<double>();
-      if (!std::isfinite(loss_v)) throw diverged("loss", loss_v, next);
+      double loss_v = loss.total.item<double>();
+      if (!o.distributed && !std::isfinite(loss_v)) throw diverged("loss", loss_v, next);
       loss.total.backward();
+      if (o.distributed) {
+        // Data parallel: the mean gradient (and loss) of all ranks' batches; NaN on one is NaN on all.
+        loss_v = o.distributed->average_gradients(parameters, loss_v);
+        if (!std::isfinite(loss_v)) throw diverged("loss", loss_v, next);
+      }
       if (tc.grad_clip_norm > 0) {
         const double norm = torch::nn::utils::clip_grad_norm_(parameters, tc.grad_clip_norm);
         if (!std::isfinite(norm)) throw diverged("gradient norm", norm, next);
@@ -221,7 +270,7 @@ TrainResult run_loop(const LoopSpec<Batch>& spec, torch::optim::Adam& optimizer,
       const bool stop_now = why != StopReason::completed;
       if (stop_now && s + 1 < steps_per_epoch) {
         if (next.valid()) next.wait();
-        spec.save(state);
+        save(state);
         result.interrupted = true;
         result.stop = why;
         result.state = state;
@@ -231,14 +280,14 @@ TrainResult run_loop(const LoopSpec<Batch>& spec, torch::optim::Adam& optimizer,
         result.seconds = elapsed();
         return result;
       }
-      if (state.step % tc.checkpoint_every_steps == 0 && s + 1 < steps_per_epoch) spec.save(state);
+      if (state.step % tc.checkpoint_every_steps == 0 && s + 1 < steps_per_epoch) save(state);
       if (stop_now) break;  // last step of the epoch: the epoch checkpoint below is the stop point
     }
     if (o.on_epoch_end) o.on_epoch_end(EpochEvent{epoch, state.step, state.step_in_epoch, model});
     state.epoch = epoch + 1;
     state.step_in_epoch = 0;
     state.rng_state = rng_to_string(rng);
-    spec.save(state);
+    save(state);
     log().info("{} epoch {}/{}: mean loss {:.4f} over {} steps{}", spec.what, epoch + 1, o.epochs,
                epoch_steps ? epoch_loss / static_cast<double>(epoch_steps) : 0.0, epoch_steps,
                spec.epoch_note ? spec.epoch_note() : std::string());

@@ -18,7 +18,7 @@ lde::cli::Register reg{
           ->check(CLI::NonNegativeNumber);
       return [a] {
         const lde::nn::DetectorConfig config = lde::cli::train::config(*a);
-        const int threads = lde::nn::set_torch_threads(a->threads);
+        const int threads = lde::nn::set_torch_threads(lde::cli::train::threads(*a));
         const torch::Device device = lde::nn::parse_device(a->device);
 
         lde::data::OpenOptions open;

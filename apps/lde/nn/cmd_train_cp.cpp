@@ -46,7 +46,7 @@ lde::cli::Register reg{
         a->cp.ground_truth.min_points = a->min_points;
         a->cp.limit = a->limit;
         lde::nn::validate(a->cp);
-        const int threads = lde::nn::set_torch_threads(a->threads);
+        const int threads = lde::nn::set_torch_threads(lde::cli::train::threads(*a));
         const torch::Device device = lde::nn::parse_device(a->device);
         if (a->resume && !a->init.empty()) throw lde::UsageError("--resume and --init exclude each other");
 

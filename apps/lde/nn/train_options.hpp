@@ -2,16 +2,22 @@
 // What `lde train` and `lde train-cp` share: the options of a training run, how they change the
 // profile, the run options, Ctrl-C (save and exit 130) and the closing line.
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <atomic>
 #include <csignal>
 #include <cstdio>
+#include <cstdlib>
+#include <memory>
 #include <optional>
 #include <string>
+#include <thread>
 
 #include "lde/core/error.hpp"
 #include "lde/core/progress.hpp"
+#include "lde/core/log.hpp"
 #include "lde/io/atomic_file.hpp"
 #include "lde/nn/config.hpp"
+#include "lde/nn/distributed.hpp"
 #include "lde/nn/tensor.hpp"
 #include "lde/nn/train.hpp"
 
@@ -35,6 +41,10 @@ struct Args {
   std::int64_t max_steps = 0;
   double max_minutes = 0;
   int min_points = 1;
+  // Data parallel (docs/distributed.md); without these, torchrun's environment (lde launch sets it).
+  std::string dist_url;
+  std::optional<int> world_size, rank;
+  double dist_timeout_s = nn::DistributedOptions{}.timeout_s;
 };
 
 /// The options every trainer has; `what` names the checkpoint in the help ("Checkpoint", ...).
@@ -50,7 +60,9 @@ inline void add_options(CLI::App& app, Args& a, const std::string& data_help, co
   app.add_option("--out", a.out, what + " to write (atomically, during and after training)")->required();
   app.add_option("--limit", a.limit, "Use only the first N frames of the split (0: all)")
       ->capture_default_str();
-  app.add_option("--threads", a.threads, "LibTorch and pillarization threads (0: all hardware threads)")
+  app.add_option("--threads", a.threads,
+                 "LibTorch and pillarization threads per rank (0: the hardware threads, shared out "
+                 "among the ranks on this machine)")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
   app.add_option("--device", a.device, "cpu, cuda, cuda:N")->capture_default_str();
@@ -69,6 +81,50 @@ inline void add_options(CLI::App& app, Args& a, const std::string& data_help, co
                  "Stop (with a checkpoint) after this wall time; --resume continues (0: none)")
       ->capture_default_str()
       ->check(CLI::NonNegativeNumber);
+  app.add_option("--dist-url", a.dist_url,
+                 "Data parallel: rank 0's rendezvous tcp://HOST:PORT (else MASTER_ADDR/MASTER_PORT)");
+  app.add_option("--world-size", a.world_size, "Data parallel: ranks in all (else WORLD_SIZE)")
+      ->check(CLI::PositiveNumber);
+  app.add_option("--rank", a.rank, "Data parallel: this process's rank (else RANK)")
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--dist-timeout", a.dist_timeout_s,
+                 "Data parallel: seconds the rendezvous and every collective wait for the other ranks")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber);
+}
+
+/// --threads, where 0 shares the hardware threads out among the ranks on this machine
+/// (LOCAL_WORLD_SIZE, set by lde launch and torchrun), as torchrun's OMP_NUM_THREADS=1 avoids
+/// oversubscription.
+inline int threads(const Args& a) {
+  if (a.threads > 0) return a.threads;
+  const char* local = std::getenv("LOCAL_WORLD_SIZE");
+  const int ranks = local ? std::max(1, std::atoi(local)) : 1;
+  const int hw = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  return ranks > 1 ? std::max(1, hw / ranks) : a.threads;
+}
+
+/// Joins the process group when this is a data-parallel run: --dist-url/--world-size/--rank, else
+/// torchrun's environment. Null for one process (no flags, no WORLD_SIZE, or a world of 1).
+inline std::unique_ptr<nn::Distributed> join(const Args& a) {
+  std::optional<nn::DistributedOptions> d;
+  if (!a.dist_url.empty() || a.world_size || a.rank) {
+    if (a.dist_url.empty() || !a.world_size || !a.rank) {
+      throw UsageError("--dist-url, --world-size and --rank go together");
+    }
+    d.emplace();
+    nn::parse_dist_url(a.dist_url, *d);
+    d->world_size = *a.world_size;
+    d->rank = *a.rank;
+    if (const char* local = std::getenv("LOCAL_RANK")) d->local_rank = std::max(0, std::atoi(local));
+    if (const char* ifname = std::getenv("GLOO_SOCKET_IFNAME")) d->interface = ifname;
+  } else {
+    d = nn::distributed_from_env();
+  }
+  if (!d || d->world_size == 1) return nullptr;
+  d->timeout_s = a.dist_timeout_s;
+  nn::validate(*d);
+  return std::make_unique<nn::Distributed>(*d);
 }
 
 /// The profile with the command's overrides, validated.
@@ -78,7 +134,7 @@ inline nn::DetectorConfig config(const Args& a) {
   if (a.seed) c.train.seed = *a.seed;
   if (a.batch_size) c.train.batch_size = *a.batch_size;
   if (a.lr) c.train.lr = *a.lr;
-  c.pillar.threads = a.threads;
+  c.pillar.threads = threads(a);
   nn::validate(c, "--profile " + a.profile + " with flags");
   return c;
 }
@@ -103,6 +159,14 @@ extern "C" inline void on_sigint(int) { g_stop.store(true); }
 template <class Train>
 int run(const Args& a, const nn::DetectorConfig& config, nn::TrainRunOptions run, const char* what,
         Train&& train) {
+  // Data parallel: rank 0 alone shows progress, logs at info, writes the checkpoint and its config.
+  const std::unique_ptr<nn::Distributed> dist = join(a);
+  const bool main_rank = !dist || dist->is_main();
+  if (dist) {
+    run.distributed = dist.get();
+    run.show_progress = run.show_progress && main_rank;
+    if (!main_rank && lde::log().level() < spdlog::level::warn) lde::log().set_level(spdlog::level::warn);
+  }
   g_stop.store(false);
   run.stop = &g_stop;
   auto previous = std::signal(SIGINT, on_sigint);
@@ -114,6 +178,15 @@ int run(const Args& a, const nn::DetectorConfig& config, nn::TrainRunOptions run
     throw;
   }
   std::signal(SIGINT, previous);
+  if (dist) {
+    const auto& st = dist->gradient_stats();
+    if (st.calls > 0) {
+      lde::log().info("data parallel, {} ranks: gradient all-reduce {:.2f} ms and {:.2f} MB per step",
+                 dist->world_size(), 1e3 * st.seconds / static_cast<double>(st.calls),
+                 static_cast<double>(st.bytes) / static_cast<double>(st.calls) / 1e6);
+    }
+  }
+  if (!main_rank) return result.interrupted && g_stop.load() ? 130 : 0;
   // The config that produced the checkpoint, beside it (it is inside the checkpoint too).
   io::write_file_atomic(a.out + ".yaml", nn::to_yaml(config));
   // The closing line: where and why it stopped, where the checkpoint went, how to go on.

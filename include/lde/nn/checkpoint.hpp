@@ -25,6 +25,8 @@ struct TrainState {
   std::string rng_state;         // the trainer's std::mt19937_64 state (text)
   double last_loss = 0;          // loss of the last step
   double lr = 0;                 // learning rate of the run (0: not recorded — older checkpoints)
+  std::int64_t world_size = 1;   // data-parallel ranks that wrote it (step_in_epoch counts their
+                                 //   shard's steps; absent in older checkpoints: 1)
 };
 
 /// Saves model (+ optimizer and state when given) atomically to `path`; throws IoError.

@@ -26,6 +26,8 @@
 
 namespace lde::nn {
 
+class Distributed;  // lde/nn/distributed.hpp
+
 /// One training example in the learner's sensor frame.
 struct TrainSample {
   core::PointCloud cloud;               // N×4 learner cloud
@@ -106,6 +108,10 @@ struct TrainRunOptions {
   bool show_progress = true;          // lde::Progress bar/lines
   const std::atomic<bool>* stop = nullptr;     // set (e.g. by SIGINT): save and return
   std::function<void(const StepReport&)> on_step;  // called after every step
+  /// Data-parallel training (lde/nn/distributed.hpp): this rank's shard of every epoch, gradients
+  /// averaged over the ranks after backward, parameters from rank 0 at the start, checkpoints by
+  /// rank 0 only. Null: one process.
+  Distributed* distributed = nullptr;
   /// Called before each epoch's sample order is drawn (also for the epoch a resumed run continues),
   /// on the training thread with no batch being prepared: the place to change what `samples`
   /// yields (a curriculum's label selection, regenerated pseudo labels).

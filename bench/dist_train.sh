@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# Data-parallel training on this machine (docs/distributed.md): steps/s and frames/s of `lde train`
+# for 1 rank x T threads against R ranks x T/R threads at the same total batch and steps, and the
+# gradient all-reduce time and bytes per step. Usage:
+#   bench/dist_train.sh LDE [PROFILE=quick] [STEPS=20] [TOTAL_BATCH=2] [THREADS=2]
+# Simulates a small `source` dataset into a scratch directory first (not timed).
+set -euo pipefail
+lde=$(realpath "$1")
+profile=${2:-quick}
+steps=${3:-20}
+batch=${4:-2}
+threads=${5:-2}
+ranks=2
+T=$(mktemp -d)
+trap 'rm -rf "$T"' EXIT
+
+"$lde" simulate --preset source --sequences 4 --frames 10 --out "$T/data" >/dev/null
+common=(--data "$T/data" --profile "$profile" --epochs 1000 --max-steps "$steps" --no-augment)
+echo "load average before: $(cut -d' ' -f1-3 /proc/loadavg)"
+
+# Training seconds as printed by the closing line ("... (last loss L, S s); checkpoint ...").
+seconds() { sed -nE 's/.*, ([0-9.]+) s\); .*/\1/p' "$1" | tail -n 1; }
+
+"$lde" train "${common[@]}" --batch-size "$batch" --threads "$threads" --out "$T/one.pt" >"$T/one.out" 2>"$T/one.err"
+s1=$(seconds "$T/one.out")
+"$lde" launch --nproc "$ranks" --master-port 0 -- lde train "${common[@]}" --batch-size $((batch / ranks)) \
+  --threads $((threads / ranks)) --out "$T/two.pt" >"$T/two.out" 2>"$T/two.err"
+s2=$(seconds "$T/two.out")
+ar=$(grep -oE "gradient all-reduce [0-9.]+ ms and [0-9.]+ MB per step" "$T/two.err" | tail -n 1)
+
+awk -v s1="$s1" -v s2="$s2" -v n="$steps" -v b="$batch" -v t="$threads" -v r="$ranks" -v ar="$ar" 'BEGIN {
+  printf "1 rank  x %d threads, batch %d:          %6.1f s  %.3f steps/s  %.2f frames/s\n", t, b, s1, n / s1, n * b / s1;
+  printf "%d ranks x %d thread(s), batch %d per rank: %6.1f s  %.3f steps/s  %.2f frames/s\n", r, t / r, b / r, s2, n / s2, n * b / s2;
+  printf "%s (rank 0)\n", ar;
+}'
+echo "load average after: $(cut -d' ' -f1-3 /proc/loadavg)"
