@@ -61,7 +61,8 @@ if wait_for "$T/s.err" "training profile"; then
   sleep 1
   kill -INT "$pid"
   wait_rc "$pid" 60
-  if [[ $rc -eq 130 ]] && grep -q "stopped" "$T/s.out" && test -s "$T/s.pt"; then
+  # The closing line (issue 18) on rank 0 alone: "interrupted at step N, in epoch E/500 ...".
+  if [[ $rc -eq 130 ]] && test "$(grep -c "interrupted at step" "$T/s.out")" -eq 1 && test -s "$T/s.pt"; then
     echo "ok   SIGINT to launch stops every rank with a checkpoint"
   else
     echo "FAIL SIGINT: exit $rc"; sed 's/^/    /' "$T/s.out" "$T/s.err"; fail=1
