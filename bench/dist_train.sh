@@ -18,8 +18,16 @@ trap 'rm -rf "$T"' EXIT
 common=(--data "$T/data" --profile "$profile" --epochs 1000 --max-steps "$steps" --no-augment)
 echo "load average before: $(cut -d' ' -f1-3 /proc/loadavg)"
 
-# Training seconds as printed by the closing line ("... (last loss L, S s); checkpoint ...").
-seconds() { sed -nE 's/.*, ([0-9.]+) s\); .*/\1/p' "$1" | tail -n 1; }
+# Training seconds from the closing line ("... (last loss L, 41.2s); ..." or "..., 2m05s); ..." or
+# "..., 1h02m); ...": format_duration, issue 18).
+seconds() {
+  sed -nE 's/.*\(last loss [^,]*, ([0-9hms.]+)\); .*/\1/p' "$1" | tail -n 1 |
+    awk '{ t = $0; s = 0
+           if (match(t, /^[0-9]+h/)) { s += 3600 * substr(t, 1, RLENGTH - 1); t = substr(t, RLENGTH + 1) }
+           if (match(t, /^[0-9]+m/)) { s += 60 * substr(t, 1, RLENGTH - 1); t = substr(t, RLENGTH + 1) }
+           if (match(t, /^[0-9.]+s/)) { s += substr(t, 1, RLENGTH - 1) }
+           print s }'
+}
 
 "$lde" train "${common[@]}" --batch-size "$batch" --threads "$threads" --out "$T/one.pt" >"$T/one.out" 2>"$T/one.err"
 s1=$(seconds "$T/one.out")
