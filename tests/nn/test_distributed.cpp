@@ -1,25 +1,41 @@
 // Data-parallel training (lde/nn/distributed.hpp): DistributedSampler shards, the rendezvous
-// options, and two ranks on 127.0.0.1 (threads of this process, each its own Gloo rank) against
-// one process that computes the two half-batches and averages their gradients.
+// options, the collectives (two ranks as threads of this process, each its own Gloo rank), and
+// training: two ranks on 127.0.0.1 as two processes (this binary started again in its rank mode,
+// main() below, with torchrun's environment) against one process that computes the two
+// half-batches and averages their gradients, and a resumed run against an uninterrupted one.
+//
+// Training ranks are processes, not threads: LibTorch's RNG (which initialises the weights), its
+// thread pool size and the Gloo groups are per process, as they are for `lde launch`. Two ranks
+// as threads of one process drew their initial weights from one global generator, reseeded by
+// both (the trainer seeds it in begin_run), so rank 0's weights depended on the interleaving and
+// the resumed run failed about half the time.
 #include <gtest/gtest.h>
 #include <netinet/in.h>
+#include <signal.h>
+#include <spawn.h>
 #include <sys/socket.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
 #include <exception>
 #include <filesystem>
+#include <map>
 #include <numbers>
 #include <random>
 #include <set>
+#include <string_view>
 #include <thread>
 
 #include "lde/core/error.hpp"
 #include "lde/nn/checkpoint.hpp"
 #include "lde/nn/distributed.hpp"
+#include "lde/nn/tensor.hpp"
+#include "lde/nn/torch_log.hpp"
 #include "lde/nn/train.hpp"
 // The loop's seeded epoch plan: the reference below draws the very order the trainer draws.
 #include "../../src/nn/train_loop.hpp"
@@ -124,12 +140,186 @@ struct OneThread {
   ~OneThread() { torch::set_num_threads(before); }
 };
 
-void copy_weights(lde::nn::PointPillars& from, lde::nn::PointPillars& to) {
-  torch::NoGradGuard g;
-  auto a = from->parameters(), b = to->parameters();
-  for (std::size_t i = 0; i < a.size(); ++i) b[i].copy_(a[i]);
-  auto x = from->buffers(), y = to->buffers();
-  for (std::size_t i = 0; i < x.size(); ++i) y[i].copy_(x[i]);
+// ---------------------------------------------------------------------------------------------
+// Training ranks as processes
+
+constexpr std::string_view kRankMode = "--lde-test-train-rank";  // argv[1] of a rank process
+
+/// One rank's training run: the key=value arguments of a rank process.
+struct RankRun {
+  int frames = 6;          // synthetic frames make_frame(100 ...)
+  int batch_size = 1;      // per rank
+  int epochs = 2;
+  std::int64_t max_steps = 0;
+  bool resume = false;
+  unsigned init_seed = 1;  // torch::manual_seed(init_seed + rank) before the rank's fresh model
+  fs::path out;            // the checkpoint (rank 0 alone writes it)
+  fs::path dump;           // rank r writes what it trained to dump_path(dump, r)
+
+  [[nodiscard]] std::vector<std::string> args() const {
+    return {"frames=" + std::to_string(frames), "batch_size=" + std::to_string(batch_size),
+            "epochs=" + std::to_string(epochs), "max_steps=" + std::to_string(max_steps),
+            std::string("resume=") + (resume ? "1" : "0"), "init_seed=" + std::to_string(init_seed),
+            "out=" + out.string(), "dump=" + dump.string()};
+  }
+};
+
+fs::path dump_path(const fs::path& dump, int rank) {
+  return dump.string() + ".rank" + std::to_string(rank);
+}
+
+/// What a rank process trained: its final parameters and buffers, the losses of its steps, the
+/// step and world size of its final state.
+struct RankDump {
+  std::vector<torch::Tensor> parameters, buffers;
+  std::vector<double> losses;
+  std::int64_t step = 0, world_size = 0;
+};
+
+RankDump load_dump(const fs::path& dump, int rank) {
+  std::vector<torch::Tensor> t;
+  torch::load(t, dump_path(dump, rank).string());
+  // [counts (4: parameters, buffers, step, world size), parameters..., buffers..., losses]
+  const auto counts = t.at(0);
+  const auto np = counts[0].item<std::int64_t>(), nb = counts[1].item<std::int64_t>();
+  RankDump d;
+  d.parameters.assign(t.begin() + 1, t.begin() + 1 + np);
+  d.buffers.assign(t.begin() + 1 + np, t.begin() + 1 + np + nb);
+  const auto losses = t.at(static_cast<std::size_t>(1 + np + nb));
+  d.losses.assign(losses.data_ptr<double>(), losses.data_ptr<double>() + losses.numel());
+  d.step = counts[2].item<std::int64_t>();
+  d.world_size = counts[3].item<std::int64_t>();
+  return d;
+}
+
+/// The rank process (main() with argv[1] == kRankMode): joins the group from torchrun's
+/// environment, trains the RankRun of argv[2...], dumps. Exit code 0, or 1 with the error.
+int train_rank_main(int argc, char** argv) {
+  try {
+    std::map<std::string, std::string> kv;
+    for (int i = 2; i < argc; ++i) {
+      const std::string a = argv[i];
+      const auto eq = a.find('=');
+      if (eq == std::string::npos) throw lde::UsageError("'" + a + "' is not key=value");
+      kv[a.substr(0, eq)] = a.substr(eq + 1);
+    }
+    RankRun run;
+    run.frames = std::stoi(kv.at("frames"));
+    run.batch_size = std::stoi(kv.at("batch_size"));
+    run.epochs = std::stoi(kv.at("epochs"));
+    run.max_steps = std::stoll(kv.at("max_steps"));
+    run.resume = kv.at("resume") == "1";
+    run.init_seed = static_cast<unsigned>(std::stoul(kv.at("init_seed")));
+    run.out = kv.at("out");
+    run.dump = kv.at("dump");
+
+    lde::nn::init_torch_logging();
+    (void)lde::nn::set_torch_threads(1);  // reproducible sums
+    const auto env = lde::nn::distributed_from_env();
+    if (!env) throw lde::UsageError("WORLD_SIZE is not set");
+    Distributed group(*env);
+    lde::nn::DetectorConfig config = tiny();
+    config.train.batch_size = run.batch_size;
+    const lde::nn::VectorSamples samples(frames(run.frames));
+    lde::nn::TrainRunOptions o;
+    o.epochs = run.epochs;
+    o.out = run.out;
+    o.range = kRange;
+    o.show_progress = false;
+    o.max_steps = run.max_steps;
+    o.resume = run.resume;
+    o.distributed = &group;
+    // The model trained is this fresh one, or the checkpoint's when resuming: its tensors, taken
+    // when the loop starts an epoch, are the ones the optimizer updates in place.
+    std::vector<torch::Tensor> parameters, buffers;
+    o.on_epoch_begin = [&](const lde::nn::EpochEvent& ev) {
+      parameters = ev.model->parameters();
+      buffers = ev.model->buffers();
+    };
+    // Different fresh weights per rank: rank 0's must win (broadcast at the start).
+    torch::manual_seed(run.init_seed + static_cast<unsigned>(group.rank()));
+    const lde::nn::TrainResult result =
+        lde::nn::train_detector(samples, config, o, lde::nn::PointPillars(config));
+
+    const std::vector<std::int64_t> counts{static_cast<std::int64_t>(parameters.size()),
+                                           static_cast<std::int64_t>(buffers.size()),
+                                           static_cast<std::int64_t>(result.state.step),
+                                           static_cast<std::int64_t>(result.state.world_size)};
+    std::vector<torch::Tensor> t{torch::tensor(counts, torch::kInt64)};
+    for (const auto& p : parameters) t.push_back(p.detach().clone());
+    for (const auto& b : buffers) t.push_back(b.detach().clone());
+    t.push_back(torch::tensor(result.losses, torch::kFloat64));
+    torch::save(t, dump_path(run.dump, group.rank()).string());
+    return 0;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "test rank process: %s\n", e.what());
+    return 1;
+  }
+}
+
+/// Starts `world` rank processes of `run` (this binary in its rank mode) with torchrun's
+/// environment on 127.0.0.1 and waits for them; kills them all when one fails or after
+/// `timeout_s`. Returns "" when every rank exited with 0, else what went wrong.
+std::string run_rank_processes(int world, const RankRun& run, double timeout_s = 50) {
+  const std::string exe = fs::read_symlink("/proc/self/exe").string();
+  const std::string port = std::to_string(free_port());
+  std::vector<pid_t> pids;
+  for (int r = 0; r < world; ++r) {
+    std::vector<std::string> args{exe, std::string(kRankMode)};
+    for (auto& a : run.args()) args.push_back(a);
+    std::vector<std::string> env;
+    for (char** e = environ; *e; ++e) {
+      const std::string_view v(*e);
+      const bool ours = v.starts_with("MASTER_ADDR=") || v.starts_with("MASTER_PORT=") ||
+                        v.starts_with("WORLD_SIZE=") || v.starts_with("RANK=") ||
+                        v.starts_with("LOCAL_RANK=");
+      if (!ours) env.emplace_back(v);
+    }
+    for (const auto& kv : {std::pair<const char*, std::string>{"MASTER_ADDR", "127.0.0.1"},
+                           {"MASTER_PORT", port}, {"WORLD_SIZE", std::to_string(world)},
+                           {"RANK", std::to_string(r)}, {"LOCAL_RANK", std::to_string(r)}}) {
+      env.push_back(std::string(kv.first) + "=" + kv.second);
+    }
+    std::vector<char*> argv, envp;
+    for (auto& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    for (auto& e : env) envp.push_back(e.data());
+    envp.push_back(nullptr);
+    pid_t pid = 0;
+    if (const int err = ::posix_spawn(&pid, exe.c_str(), nullptr, nullptr, argv.data(), envp.data())) {
+      for (const auto p : pids) ::kill(p, SIGKILL);
+      for (const auto p : pids) ::waitpid(p, nullptr, 0);
+      return "posix_spawn: " + std::string(std::strerror(err));
+    }
+    pids.push_back(pid);
+  }
+  std::string failure;
+  std::vector<bool> done(pids.size(), false);
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
+  for (std::size_t left = pids.size(); left > 0;) {
+    for (std::size_t r = 0; r < pids.size(); ++r) {
+      int status = 0;
+      if (done[r] || ::waitpid(pids[r], &status, WNOHANG) != pids[r]) continue;
+      done[r] = true;
+      --left;
+      if (!(WIFEXITED(status) && WEXITSTATUS(status) == 0) && failure.empty()) {
+        failure = "rank " + std::to_string(r) + " ended with status " + std::to_string(status);
+      }
+    }
+    const bool late = std::chrono::steady_clock::now() > deadline;
+    if (late && failure.empty()) failure = "the ranks did not finish within " + std::to_string(timeout_s) + " s";
+    if (!failure.empty()) {
+      for (std::size_t r = 0; r < pids.size(); ++r) {
+        if (!done[r]) ::kill(pids[r], SIGKILL);
+      }
+      for (std::size_t r = 0; r < pids.size(); ++r) {
+        if (!done[r]) ::waitpid(pids[r], nullptr, 0);
+      }
+      return failure;
+    }
+    if (left > 0) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  return failure;
 }
 
 double max_abs_diff(const std::vector<torch::Tensor>& a, const std::vector<torch::Tensor>& b) {
@@ -289,33 +479,26 @@ TEST(Distributed, TwoRanksMatchOneProcessAveragingTheHalfBatches) {
   const lde::nn::VectorSamples samples(frames(n));
   const fs::path dir = temp_dir("equal");
 
-  // Different initial weights per rank: rank 0's must win (broadcast at the start).
-  torch::manual_seed(1);
-  lde::nn::PointPillars m0(config);
-  torch::manual_seed(2);
-  lde::nn::PointPillars m1(config);
-  lde::nn::PointPillars ref(config);
-  copy_weights(m0, ref);
-  std::vector<lde::nn::PointPillars> models{m0, m1};
-
   const int epochs = 2;
-  std::vector<lde::nn::TrainResult> results(2);
-  run_ranks(2, 60, [&](int r, Distributed& d) {
-    lde::nn::TrainRunOptions o;
-    o.epochs = epochs;
-    o.out = dir / "dist.pt";
-    o.range = kRange;
-    o.show_progress = false;
-    o.distributed = &d;
-    results[r] = lde::nn::train_detector(samples, config, o, models[r]);
-  });
+  RankRun run;
+  run.frames = n;
+  run.batch_size = 2;
+  run.epochs = epochs;
+  run.init_seed = 1;  // rank r's fresh weights from seed 1 + r: rank 0's must win
+  run.out = dir / "dist.pt";
+  run.dump = dir / "dump";
+  ASSERT_EQ(run_rank_processes(2, run), "");
+  const RankDump d0 = load_dump(run.dump, 0), d1 = load_dump(run.dump, 1);
   // ceil(9 / 2) = 5 samples per rank, batches of 2: 3 steps per epoch.
-  ASSERT_EQ(results[0].state.step, 3 * epochs);
-  ASSERT_EQ(results[1].state.step, 3 * epochs);
-  EXPECT_EQ(results[0].state.world_size, 2);
-  EXPECT_TRUE(bit_identical(m0->parameters(), m1->parameters())) << "the ranks' parameters differ";
-  EXPECT_EQ(results[0].losses, results[1].losses);  // the mean loss over the ranks, on both
+  ASSERT_EQ(d0.step, 3 * epochs);
+  ASSERT_EQ(d1.step, 3 * epochs);
+  EXPECT_EQ(d0.world_size, 2);
+  EXPECT_TRUE(bit_identical(d0.parameters, d1.parameters)) << "the ranks' parameters differ";
+  EXPECT_EQ(d0.losses, d1.losses);  // the mean loss over the ranks, on both
 
+  // Rank 0's initial weights, drawn as it drew them.
+  torch::manual_seed(1);
+  lde::nn::PointPillars ref(config);
   // The reference: the same seeded plans, each rank's half-batch forward and backward separately,
   // gradients averaged, clipped, one Adam step.
   const auto& tc = config.train;
@@ -360,38 +543,36 @@ TEST(Distributed, TwoRanksMatchOneProcessAveragingTheHalfBatches) {
     }
   }
   ASSERT_TRUE(tc.augment.enabled);  // the per-position seeds were exercised
-  EXPECT_LT(max_abs_diff(m0->parameters(), ref->parameters()), 1e-5);
-  ASSERT_EQ(ref_losses.size(), results[0].losses.size());
-  for (std::size_t i = 0; i < ref_losses.size(); ++i) EXPECT_NEAR(results[0].losses[i], ref_losses[i], 1e-5);
+  EXPECT_LT(max_abs_diff(d0.parameters, ref->parameters()), 1e-5);
+  ASSERT_EQ(ref_losses.size(), d0.losses.size());
+  for (std::size_t i = 0; i < ref_losses.size(); ++i) EXPECT_NEAR(d0.losses[i], ref_losses[i], 1e-5);
   // The checkpoint is rank 0's (the only writer) and holds its weights.
   const auto ck = lde::nn::load_checkpoint(dir / "dist.pt", &config);
-  EXPECT_TRUE(bit_identical(ck.model->parameters(), m0->parameters()));
+  EXPECT_TRUE(bit_identical(ck.model->parameters(), d0.parameters));
+  EXPECT_TRUE(bit_identical(ck.model->buffers(), d0.buffers));
   fs::remove_all(dir);
 }
 
 TEST(Distributed, ResumedRunEndsLikeAnUninterruptedOne) {
   if (!lde::nn::distributed_available()) GTEST_SKIP() << "built without c10d/Gloo (libgloo-dev)";
-  OneThread one_thread;
   lde::nn::DetectorConfig config = tiny();
   config.train.batch_size = 1;
   const lde::nn::VectorSamples samples(frames(6));  // 3 steps per rank and epoch
   const fs::path dir = temp_dir("resume");
-  auto train = [&](const fs::path& out, std::int64_t max_steps, bool resume) {
-    run_ranks(2, 60, [&](int r, Distributed& d) {
-      lde::nn::TrainRunOptions o;
-      o.epochs = 2;
-      o.out = out;
-      o.range = kRange;
-      o.show_progress = false;
-      o.max_steps = max_steps;
-      o.resume = resume;
-      o.distributed = &d;
-      torch::manual_seed(static_cast<std::uint64_t>(10 + r));  // rank 0's fresh weights must win
-      (void)lde::nn::train_detector(samples, config, o, lde::nn::PointPillars(config));
-    });
+  auto train = [&](const std::string& name, std::int64_t max_steps, bool resume) {
+    RankRun run;
+    run.frames = 6;
+    run.batch_size = 1;
+    run.epochs = 2;
+    run.max_steps = max_steps;
+    run.resume = resume;
+    run.init_seed = 10;  // rank 0's fresh weights must win
+    run.out = dir / (name + ".pt");
+    run.dump = dir / (name + (resume ? ".resumed" : ""));
+    return run_rank_processes(2, run);
   };
-  train(dir / "whole.pt", 0, false);
-  train(dir / "parts.pt", 4, false);  // stops mid-epoch 2
+  ASSERT_EQ(train("whole", 0, false), "");
+  ASSERT_EQ(train("parts", 4, false), "");  // stops mid-epoch 2
   {
     // A mid-epoch checkpoint of 2 ranks does not continue in one process.
     lde::nn::TrainRunOptions o;
@@ -402,7 +583,7 @@ TEST(Distributed, ResumedRunEndsLikeAnUninterruptedOne) {
     o.resume = true;
     EXPECT_THROW((void)lde::nn::train_detector(samples, config, o), lde::UsageError);
   }
-  train(dir / "parts.pt", 0, true);
+  ASSERT_EQ(train("parts", 0, true), "");
   const auto whole = lde::nn::load_checkpoint(dir / "whole.pt", &config);
   const auto parts = lde::nn::load_checkpoint(dir / "parts.pt", &config);
   ASSERT_TRUE(whole.state && parts.state);
@@ -410,5 +591,23 @@ TEST(Distributed, ResumedRunEndsLikeAnUninterruptedOne) {
   EXPECT_EQ(parts.state->step, whole.state->step);
   EXPECT_TRUE(bit_identical(whole.model->parameters(), parts.model->parameters()));
   EXPECT_TRUE(bit_identical(whole.model->buffers(), parts.model->buffers()));
+  // Both ranks of the resumed run continued from the same state: they end bit-identical, as the
+  // uninterrupted run's, and its last two steps' losses are the uninterrupted run's.
+  const RankDump w1 = load_dump(dir / "whole", 1), p1 = load_dump(dir / "parts.resumed", 1);
+  const RankDump p0 = load_dump(dir / "parts.resumed", 0);
+  EXPECT_TRUE(bit_identical(p1.parameters, parts.model->parameters()));
+  EXPECT_TRUE(bit_identical(w1.parameters, p1.parameters));
+  const RankDump w0 = load_dump(dir / "whole", 0);
+  ASSERT_EQ(w0.losses.size(), 6u);
+  ASSERT_EQ(p0.losses.size(), 2u);
+  EXPECT_EQ(p0.losses, std::vector<double>(w0.losses.begin() + 4, w0.losses.end()));
   fs::remove_all(dir);
+}
+
+// test_nn's main (the linker then leaves gtest_main's out of libgtest_main.a): a training rank
+// process when started as one by run_rank_processes, else GoogleTest's.
+int main(int argc, char** argv) {
+  if (argc > 1 && std::string_view(argv[1]) == kRankMode) return train_rank_main(argc, argv);
+  ::testing::InitGoogleTest(&argc, argv);
+  return RUN_ALL_TESTS();
 }
