@@ -34,6 +34,11 @@ test -s "$T/m.pt" && test -s "$T/m.pt.yaml" || { echo "FAIL no checkpoint"; fail
 check "resume with the same world size" 0 "after epoch 3/3" -- \
   "$lde" launch --nproc 2 --master-port 0 -- "${train[@]}" --epochs 3 --out "$T/m.pt" --resume
 
+# lde adapt is one process only: under the launcher every rank refuses with a usage error.
+check "adapt refuses to run data-parallel" 2 "lde adapt does not train data-parallel yet" -- \
+  "$lde" launch --nproc 2 --master-port 0 -- lde adapt --data "$T/data" --model "$T/m.pt" --method st \
+  --out "$T/a.pt"
+
 # Waits (at most 60 s) until FILE contains PATTERN.
 wait_for() {
   for _ in $(seq 600); do

@@ -13,6 +13,7 @@
 #include "lde/adapt/adapt.hpp"
 #include "lde/core/log.hpp"
 #include "lde/data/open.hpp"
+#include "lde/nn/distributed.hpp"
 #include "lde/nn/tensor.hpp"
 
 namespace {
@@ -38,6 +39,12 @@ struct AdaptArgs {
 
 int run(AdaptArgs& a) {
   using namespace lde;
+  // One process only, for now (docs/distributed.md): under lde launch every rank would make the
+  // labels, evaluate and write OUT.pt/OUT.json on its own, each a whole run.
+  if (const auto dist = nn::distributed_from_env(); dist && dist->world_size > 1) {
+    throw UsageError("lde adapt does not train data-parallel yet (WORLD_SIZE=" +
+                     std::to_string(dist->world_size) + "); run it as one process, without lde launch");
+  }
   const auto method = adapt::method_from_string(a.labels.method);
   auto& o = a.options;
   o.curriculum = !a.no_curriculum;
