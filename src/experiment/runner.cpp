@@ -651,14 +651,22 @@ void Runner::plan() {
     return run_index(r);
   };
   // Table I: every method × domain × setup × seed, in the order a partial run is most useful in:
-  // seed by seed, the focus setup first (Tables III–V use it too).
+  // seed by seed, the focus setup first (Tables III–V use it too), the central methods first.
   std::vector<std::string> setups{c_.tables.focus_setup};
   for (const auto& s : c_.setups)
     if (s != c_.tables.focus_setup) setups.push_back(s);
+  // Within a setup the paper's central comparison first: pretrained, lde, upper-bound,
+  // cp4adaptation, then the other rows in table order.
+  std::vector<Method> order;
+  for (Method m : {Method::pretrained, Method::lde, Method::upper_bound, Method::cp4adaptation}) {
+    if (std::find(c_.methods.begin(), c_.methods.end(), m) != c_.methods.end()) order.push_back(m);
+  }
+  for (Method m : c_.methods)
+    if (std::find(order.begin(), order.end(), m) == order.end()) order.push_back(m);
   for (auto seed : c_.seeds) {
     for (const auto& [d, data] : c_.domains) {
       for (const auto& s : setups) {
-        for (Method m : c_.methods) {
+        for (Method m : order) {
           const int i = make(d, s, m, seed, base);
           auto& cell = table1_[{d, s, m}];
           if (std::find(cell.begin(), cell.end(), i) == cell.end()) cell.push_back(i);
