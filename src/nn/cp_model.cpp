@@ -235,7 +235,7 @@ const Anchors& CpDetector::anchors(const core::BevRange& range) {
 
 std::vector<DetectedBox> CpDetector::detect(const core::Frame& frame, const core::BevRange& range,
                                             const SharingHook& hook) {
-  torch::NoGradGuard no_grad;
+  c10::InferenceMode inference;  // no autograd bookkeeping at all
   model_->eval();
   const std::vector<CpInput> in{cp_input(frame)};
   auto maps = model_->encode(in, range, /*with_utility=*/static_cast<bool>(hook));

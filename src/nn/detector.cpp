@@ -36,7 +36,8 @@ std::vector<std::vector<DetectedBox>> Detector::detect(
   std::vector<Pillars> pillars;
   pillars.reserve(clouds.size());
   for (const auto* c : clouds) pillars.push_back(pillarize(*c, grid, config().pillar));
-  torch::NoGradGuard no_grad;
+  // No autograd bookkeeping at all (no version counters, no views tracked).
+  c10::InferenceMode inference;
   model_->eval();
   const PillarBatch batch = collate(pillars).to(device_);
   const HeadOutput out = model_->forward(batch);

@@ -1,6 +1,7 @@
 // The PointPillars modules: PFN (scatter-max over real points), BEV scatter, backbone, anchor head.
 #include "lde/nn/pointpillars.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 
@@ -63,13 +64,102 @@ PFNLayerImpl::PFNLayerImpl(int in_channels, int out_channels) {
                   torch::nn::BatchNorm1dOptions(out_channels).eps(1e-3).momentum(0.01)));
 }
 
+namespace {
+
+/// Pillar p's points are rows [offsets[p], offsets[p+1]) when point_pillar is non-decreasing in
+/// [0, num_pillars) (collate's order, see Pillars); an undefined tensor otherwise.
+torch::Tensor segment_offsets(const torch::Tensor& point_pillar, std::int64_t num_pillars) {
+  if (point_pillar.device() != torch::kCPU || point_pillar.scalar_type() != torch::kInt64) return {};
+  const auto idx = point_pillar.contiguous();
+  const std::int64_t* q = idx.data_ptr<std::int64_t>();
+  const std::int64_t n = idx.numel();
+  auto offsets = torch::empty({num_pillars + 1}, torch::kInt64);
+  std::int64_t* o = offsets.data_ptr<std::int64_t>();
+  std::int64_t p = 0;  // next pillar whose start is not yet written
+  for (std::int64_t i = 0; i < n; ++i) {
+    if (q[i] < 0 || q[i] < p - 1 || q[i] >= num_pillars) return {};  // unsorted, out of range
+    while (p <= q[i]) o[p++] = i;
+  }
+  while (p <= num_pillars) o[p++] = n;
+  return offsets;
+}
+
+/// Max over contiguous row segments of an N×C float32 CPU tensor: P×C (0 for empty segments).
+/// Backward sends each output's gradient to the first row that holds the max (scatter_reduce's
+/// "amax" splits it among exact ties instead; ties of positive values need duplicate points).
+class SegmentMax : public torch::autograd::Function<SegmentMax> {
+ public:
+  static torch::Tensor forward(torch::autograd::AutogradContext* ctx, const torch::Tensor& x_in,
+                               const torch::Tensor& offsets) {
+    const auto x = x_in.contiguous();
+    const std::int64_t n = x.size(0), c = x.size(1), p = offsets.size(0) - 1;
+    auto out = torch::zeros({p, c}, x.options());
+    auto arg = torch::full({p, c}, -1, torch::TensorOptions().dtype(torch::kInt64));
+    const float* xs = x.data_ptr<float>();
+    const std::int64_t* o = offsets.data_ptr<std::int64_t>();
+    float* os = out.data_ptr<float>();
+    std::int64_t* as = arg.data_ptr<std::int64_t>();
+    at::parallel_for(0, p, 256, [&](std::int64_t b, std::int64_t e) {
+      for (std::int64_t s = b; s < e; ++s) {
+        if (o[s] == o[s + 1]) continue;
+        float* m = os + s * c;
+        std::int64_t* a = as + s * c;
+        std::copy(xs + o[s] * c, xs + (o[s] + 1) * c, m);
+        std::fill(a, a + c, o[s]);
+        for (std::int64_t i = o[s] + 1; i < o[s + 1]; ++i) {
+          const float* r = xs + i * c;
+          for (std::int64_t k = 0; k < c; ++k) {
+            if (r[k] > m[k]) {
+              m[k] = r[k];
+              a[k] = i;
+            }
+          }
+        }
+      }
+    });
+    ctx->save_for_backward({arg});
+    ctx->saved_data["n"] = n;
+    return out;
+  }
+
+  static torch::autograd::variable_list backward(torch::autograd::AutogradContext* ctx,
+                                                 torch::autograd::variable_list grads) {
+    const auto arg = ctx->get_saved_variables()[0];
+    const std::int64_t n = ctx->saved_data["n"].toInt();
+    const auto g = grads[0].contiguous();
+    const std::int64_t p = arg.size(0), c = arg.size(1);
+    auto gx = torch::zeros({n, c}, g.options());
+    const float* gs = g.data_ptr<float>();
+    const std::int64_t* as = arg.data_ptr<std::int64_t>();
+    float* xs = gx.data_ptr<float>();
+    // Segments are disjoint row ranges: pillars in different chunks never write the same row.
+    at::parallel_for(0, p, 256, [&](std::int64_t b, std::int64_t e) {
+      for (std::int64_t s = b; s < e; ++s) {
+        for (std::int64_t k = 0; k < c; ++k) {
+          const std::int64_t i = as[s * c + k];
+          if (i >= 0) xs[i * c + k] += gs[s * c + k];
+        }
+      }
+    });
+    return {gx, torch::Tensor()};
+  }
+};
+
+}  // namespace
+
 torch::Tensor PFNLayerImpl::forward(const torch::Tensor& points, const torch::Tensor& point_pillar,
                                     std::int64_t num_pillars) {
   const std::int64_t c = linear->options.out_features();
-  auto out = torch::zeros({num_pillars, c}, points.options());
-  if (points.size(0) == 0) return out;
+  if (points.size(0) == 0) return torch::zeros({num_pillars, c}, points.options());
   // Only the real points go through Linear/BN/ReLU (no padded slots); contiguous N×C.
   auto x = torch::relu(norm(linear(points)));
+  if (x.device() == torch::kCPU && x.scalar_type() == torch::kFloat32) {
+    // Points come grouped by pillar: a max over contiguous segments, no scatter.
+    if (const auto offsets = segment_offsets(point_pillar, num_pillars); offsets.defined()) {
+      return SegmentMax::apply(x, offsets);
+    }
+  }
+  auto out = torch::zeros({num_pillars, c}, points.options());
   auto index = point_pillar.unsqueeze(1).expand({x.size(0), c});
   // ReLU output >= 0 and every pillar has a point, so include_self=false over zeros is exact.
   return out.scatter_reduce(0, index, x, "amax", /*include_self=*/false);
@@ -97,7 +187,8 @@ torch::Tensor scatter_to_bev(const torch::Tensor& pillar_features, const torch::
              pillar_coords.select(1, 2);
   auto canvas = torch::zeros({batch_size * hw, c}, pillar_features.options());
   canvas = canvas.index_copy(0, idx, pillar_features);
-  return canvas.view({batch_size, H, W, c}).permute({0, 3, 1, 2}).contiguous();
+  // B×H×W×C memory seen as B×C×H×W: channels-last, the layout the backbone runs in (no copy).
+  return canvas.view({batch_size, H, W, c}).permute({0, 3, 1, 2});
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -143,12 +234,147 @@ BaseBEVBackboneImpl::BaseBEVBackboneImpl(int in_channels, const BackboneOptions&
   }
 }
 
+namespace {
+
+/// One layer of a block or deblock that has no faster form here (BN, ReLU, or a Conv(Transpose)2d
+/// of another kind).
+torch::Tensor run_layer(torch::nn::Module& m, const torch::Tensor& x) {
+  if (auto* bn = m.as<torch::nn::BatchNorm2dImpl>()) return bn->forward(x);
+  if (auto* relu = m.as<torch::nn::ReLUImpl>()) return relu->forward(x);
+  if (auto* conv = m.as<torch::nn::Conv2dImpl>()) return conv->forward(x);
+  if (auto* deconv = m.as<torch::nn::ConvTranspose2dImpl>()) return deconv->forward(x);
+  if (auto* zp = m.as<torch::nn::ZeroPad2dImpl>()) return zp->forward(x);
+  throw Error("BaseBEVBackbone: unexpected layer " + m.name());
+}
+
+/// Eval-mode BatchNorm2d as y = x·scale + shift per channel; undefined when `m` is not an eval BN
+/// with running statistics.
+struct BnAffine {
+  torch::Tensor scale, shift;
+};
+BnAffine eval_bn(const torch::nn::Module& m) {
+  const auto* bn = m.as<torch::nn::BatchNorm2dImpl>();
+  if (bn == nullptr || bn->is_training() || !bn->running_mean.defined() || !bn->weight.defined()) {
+    return {};
+  }
+  const auto scale = bn->weight * torch::rsqrt(bn->running_var + bn->options.eps());
+  return {scale, bn->bias - bn->running_mean * scale};
+}
+
+/// Whether BN is folded into the convolution before it: eval mode inside c10::InferenceMode
+/// (Detector, CpDetector), so that the folded weights need no autograd and training is untouched.
+bool fold_batchnorm(const torch::nn::SequentialImpl& s) {
+  return !s.is_training() && c10::InferenceMode::is_enabled();
+}
+
+/// A block (ZeroPad2d, Conv2d, BN, ReLU, ...) with each ZeroPad2d folded into the next
+/// convolution's padding, so that the activations stay channels-last (constant padding would
+/// copy them back to NCHW). Same values as the Sequential's own forward.
+torch::Tensor run_block(torch::nn::SequentialImpl& block, torch::Tensor x) {
+  std::int64_t pad = 0;  // a ZeroPad2d's padding, waiting for the next convolution
+  for (std::size_t k = 0; k < block.size(); ++k) {
+    const auto& m = block.ptr(k);
+    if (const auto* zp = m->as<torch::nn::ZeroPad2dImpl>()) {
+      const auto& v = zp->options.padding();
+      if (v->at(0) != v->at(1) || v->at(1) != v->at(2) || v->at(2) != v->at(3)) {
+        throw Error("BaseBEVBackbone: uneven ZeroPad2d");
+      }
+      pad += v->at(0);
+      continue;
+    }
+    if (auto* conv = m->as<torch::nn::Conv2dImpl>()) {
+      const auto& o = conv->options;
+      const auto* p = c10::get_if<torch::ExpandingArray<2>>(&o.padding());
+      if (p != nullptr && c10::get_if<torch::enumtype::kZeros>(&o.padding_mode()) != nullptr) {
+        const std::vector<std::int64_t> padding{(*p)->at(0) + pad, (*p)->at(1) + pad};
+        torch::Tensor w = conv->weight, b = conv->bias;
+        // Inference: BN folded into this convolution (one pass over the activations less).
+        if (k + 1 < block.size() && fold_batchnorm(block)) {
+          if (const auto bn = eval_bn(*block.ptr(k + 1)); bn.scale.defined()) {
+            w = w * bn.scale.view({-1, 1, 1, 1});
+            b = b.defined() ? b * bn.scale + bn.shift : bn.shift;
+            ++k;
+          }
+        }
+        x = torch::conv2d(x, w, b, *o.stride(), padding, *o.dilation(), o.groups());
+        pad = 0;
+        continue;
+      }
+    }
+    if (pad != 0) throw Error("BaseBEVBackbone: ZeroPad2d not followed by a zero-padded Conv2d");
+    x = run_layer(*m, x);
+  }
+  if (pad != 0) throw Error("BaseBEVBackbone: ZeroPad2d at the end of a block");
+  return x;
+}
+
+/// ConvTranspose2d with kernel == stride s (no padding, groups, dilation): every input pixel
+/// writes its own s×s output patch, so it is a 1×1 convolution to s²·C_out channels followed by
+/// a pixel shuffle — the same sums, on the fast (oneDNN, channels-last) convolution path instead
+/// of LibTorch's native transposed convolution. Undefined when the deconvolution is not of that
+/// kind.
+torch::Tensor deconv_as_conv(const torch::nn::ConvTranspose2dImpl& d, const torch::Tensor& x,
+                             const BnAffine& bn) {
+  const auto& o = d.options;
+  const auto* pad = c10::get_if<torch::ExpandingArray<2>>(&o.padding());
+  if (pad == nullptr) return {};
+  const auto k = *o.kernel_size(), s = *o.stride(), p = **pad, op = *o.output_padding();
+  const auto dil = *o.dilation();
+  if (k[0] != s[0] || k[1] != s[1] || s[0] != s[1] || p[0] != 0 || p[1] != 0 || op[0] != 0 ||
+      op[1] != 0 || dil[0] != 1 || dil[1] != 1 || o.groups() != 1 || d.bias.defined() ||
+      x.dim() != 4) {
+    return {};
+  }
+  const std::int64_t st = s[0];
+  const std::int64_t c_in = d.weight.size(0), c_out = d.weight.size(1);
+  // weight c_in×c_out×s×s → (i·s + j)·c_out + c_out' rows: the shuffle below then moves whole
+  // c_out-channel vectors.
+  auto w = d.weight.permute({2, 3, 1, 0}).reshape({st * st * c_out, c_in, 1, 1});
+  torch::Tensor b;
+  if (bn.scale.defined()) {  // BN folded in: every output row c_out' scales by its channel's
+    w = w * bn.scale.repeat({st * st}).view({-1, 1, 1, 1});
+    b = bn.shift.repeat({st * st});
+  }
+  auto y = torch::conv2d(x, w, b);
+  if (st == 1) return y;
+  const auto B = y.size(0), H = y.size(2), W = y.size(3);
+  // y as B×H×W×s×s×c_out (channels-last memory) → B×H×s×W×s×c_out → B×c_out×sH×sW channels-last.
+  y = y.contiguous(torch::MemoryFormat::ChannelsLast)
+          .permute({0, 2, 3, 1})
+          .view({B, H, W, st, st, c_out})
+          .permute({0, 1, 3, 2, 4, 5})
+          .contiguous()
+          .view({B, H * st, W * st, c_out})
+          .permute({0, 3, 1, 2});
+  return y;
+}
+
+torch::Tensor run_deblock(torch::nn::SequentialImpl& deblock, torch::Tensor x) {
+  for (std::size_t k = 0; k < deblock.size(); ++k) {
+    if (const auto* d = deblock.ptr(k)->as<torch::nn::ConvTranspose2dImpl>()) {
+      BnAffine bn;
+      if (k + 1 < deblock.size() && fold_batchnorm(deblock)) bn = eval_bn(*deblock.ptr(k + 1));
+      if (auto y = deconv_as_conv(*d, x, bn); y.defined()) {
+        x = y;
+        if (bn.scale.defined()) ++k;
+        continue;
+      }
+    }
+    x = run_layer(*deblock.ptr(k), x);
+  }
+  return x;
+}
+
+}  // namespace
+
 torch::Tensor BaseBEVBackboneImpl::forward(const torch::Tensor& spatial_features) {
   std::vector<torch::Tensor> ups;
-  auto x = spatial_features;
+  // Channels-last (NHWC) throughout: oneDNN's convolutions are fastest on it, and the BEV scatter
+  // writes it directly.
+  auto x = spatial_features.contiguous(torch::MemoryFormat::ChannelsLast);
   for (std::size_t i = 0; i < blocks->size(); ++i) {
-    x = blocks->at<torch::nn::SequentialImpl>(i).forward(x);
-    ups.push_back(deblocks->at<torch::nn::SequentialImpl>(i).forward(x));
+    x = run_block(blocks->at<torch::nn::SequentialImpl>(i), x);
+    ups.push_back(run_deblock(deblocks->at<torch::nn::SequentialImpl>(i), x));
   }
   return ups.size() == 1 ? ups[0] : torch::cat(ups, 1);
 }

@@ -307,6 +307,146 @@ TEST(Modules, ScatterPlacesPillarsAtTheirCells) {
   EXPECT_FLOAT_EQ(bev.sum().item<float>(), 21.f);
 }
 
+namespace {
+
+/// Random BN statistics and affine parameters, so that eval-mode BN is far from the identity.
+void randomize_batchnorm(torch::nn::Module& m) {
+  torch::NoGradGuard ng;
+  for (auto& sub : m.modules()) {
+    if (auto* bn = sub->as<torch::nn::BatchNorm2dImpl>()) {
+      bn->running_mean.uniform_(-0.5, 0.5);
+      bn->running_var.uniform_(0.5, 2.0);
+      bn->weight.uniform_(0.5, 1.5);
+      bn->bias.uniform_(-0.2, 0.2);
+    }
+  }
+}
+
+/// The backbone as its Sequentials compute it (NCHW, ZeroPad2d, native ConvTranspose2d).
+torch::Tensor reference_backbone(lde::nn::BaseBEVBackboneImpl& b, const torch::Tensor& x0) {
+  std::vector<torch::Tensor> ups;
+  auto x = x0.contiguous();
+  for (std::size_t i = 0; i < b.blocks->size(); ++i) {
+    x = b.blocks->at<torch::nn::SequentialImpl>(i).forward(x);
+    ups.push_back(b.deblocks->at<torch::nn::SequentialImpl>(i).forward(x));
+  }
+  return torch::cat(ups, 1);
+}
+
+double max_abs(const torch::Tensor& t) { return t.abs().max().item<double>(); }
+
+}  // namespace
+
+TEST(Modules, ChannelsLastBackboneEqualsTheSequentials) {
+  // Channels-last, padding inside the convolution and the deconvolutions as 1×1 conv + pixel
+  // shuffle must give the Sequentials' values and gradients, in eval and in training mode.
+  torch::manual_seed(3);
+  const auto c = tiny();
+  lde::nn::BaseBEVBackbone b(c.pfn.out_channels, c.backbone);
+  randomize_batchnorm(*b);
+  const auto x = torch::randn({2, c.pfn.out_channels, 24, 40});
+  auto& w = b->deblocks->at<torch::nn::SequentialImpl>(2).ptr(0)->as<torch::nn::ConvTranspose2dImpl>()->weight;
+  for (bool train : {false, true}) {
+    b->train(train);
+    SCOPED_TRACE(train ? "train" : "eval");
+    const auto xa = x.clone().requires_grad_(true);
+    const auto xb = x.clone().requires_grad_(true);
+    const auto fast = b->forward(xa);
+    const auto ref = reference_backbone(*b, xb);
+    ASSERT_EQ(fast.sizes(), ref.sizes());
+    EXPECT_LT(max_abs(fast - ref), 1e-4);
+    const auto r = torch::randn(ref.sizes());
+    const auto ga = torch::autograd::grad({(fast * r).sum()}, {xa, w});
+    const auto gb = torch::autograd::grad({(ref * r).sum()}, {xb, w});
+    // Input and deconvolution weight (through its 1×1-conv form) get the same gradients.
+    EXPECT_LT(max_abs(ga[0] - gb[0]), 1e-4 * max_abs(gb[0]));
+    EXPECT_LT(max_abs(ga[1] - gb[1]), 1e-4 * max_abs(gb[1]));
+  }
+  // Inference (Detector, CpDetector): BN folded into the convolutions, same values.
+  b->eval();
+  c10::InferenceMode inference;
+  const auto ref = reference_backbone(*b, x);
+  EXPECT_GT(max_abs(ref), 0.1);
+  EXPECT_LT(max_abs(b->forward(x) - ref), 1e-4);
+}
+
+TEST(Modules, InferencePathEqualsThePlainModules) {
+  // What Detector runs (InferenceMode: segment max, channels-last, deconvolutions as 1×1 conv,
+  // BN folded) against the modules evaluated one by one as written (scatter_reduce, NCHW,
+  // ZeroPad2d, ConvTranspose2d, BN): the same head outputs, on a random tiny model whose BN
+  // statistics are far from the identity.
+  torch::manual_seed(4);
+  const auto c = tiny();
+  lde::nn::PointPillars model(c);
+  randomize_batchnorm(*model);
+  {
+    torch::NoGradGuard ng;
+    auto& bn1 = *model->vfe->pfn_layers->at<lde::nn::PFNLayerImpl>(0).norm;
+    bn1.running_mean.uniform_(-0.5, 0.5);
+    bn1.running_var.uniform_(0.5, 2.0);
+  }
+  model->eval();
+  const auto g = lde::nn::BevGrid::make({-25.6, 25.6, -12.8, 12.8}, c.pillar.voxel_size_m, 8);
+  std::vector<lde::nn::Pillars> frames{lde::nn::pillarize(random_cloud(3000, 3, 24), g, c.pillar),
+                                       lde::nn::pillarize(random_cloud(2000, 4, 24), g, c.pillar)};
+  const auto batch = lde::nn::collate(frames);
+  lde::nn::HeadOutput ref;
+  {
+    torch::NoGradGuard ng;
+    auto& pfn = model->vfe->pfn_layers->at<lde::nn::PFNLayerImpl>(0);
+    const auto x = torch::relu(pfn.norm(pfn.linear(batch.point_features)));
+    const auto c0 = x.size(1);
+    const auto pillars = torch::zeros({batch.num_pillars(), c0}).scatter_reduce(
+        0, batch.point_pillar.unsqueeze(1).expand({x.size(0), c0}), x, "amax",
+        /*include_self=*/false);
+    const auto bev = lde::nn::scatter_to_bev(pillars, batch.pillar_coords, 2, g.H, g.W);
+    ref = model->dense_head->forward(reference_backbone(*model->backbone_2d, bev));
+  }
+  c10::InferenceMode inference;
+  const auto out = model->forward(batch);
+  EXPECT_GT(max_abs(ref.box), 1e-3);
+  EXPECT_LT(max_abs(out.cls - ref.cls), 1e-4);
+  EXPECT_LT(max_abs(out.box - ref.box), 1e-4);
+  EXPECT_LT(max_abs(out.dir - ref.dir), 1e-4);
+}
+
+TEST(Modules, ScatterToBevIsChannelsLastWithoutACopy) {
+  const auto feats = torch::rand({3, 5});
+  const auto coords = torch::tensor({{0, 0, 1}, {1, 2, 3}, {0, 1, 0}}, torch::kInt64);
+  const auto bev = lde::nn::scatter_to_bev(feats, coords, 2, 3, 4);
+  EXPECT_TRUE(bev.is_contiguous(torch::MemoryFormat::ChannelsLast));
+  EXPECT_TRUE(torch::equal(bev[1].select(1, 2).select(1, 3), feats[1]));
+}
+
+TEST(Modules, PfnSegmentMaxEqualsScatterReduce) {
+  // Points sorted by pillar (collate's order) take the segment max; its values and gradients are
+  // those of scatter_reduce("amax"), pillars without points included. Unsorted indices fall back.
+  torch::manual_seed(5);
+  lde::nn::PFNLayer pfn(lde::nn::kPointFeatures, 8);
+  const std::int64_t P = 7;
+  const auto idx = torch::tensor({0, 0, 0, 1, 3, 3, 4, 4, 4, 4, 6}, torch::kInt64);  // 2, 5 empty
+  const auto pts = torch::randn({idx.size(0), lde::nn::kPointFeatures});
+  auto reference = [&](const torch::Tensor& i) {
+    auto x = torch::relu(pfn->norm(pfn->linear(pts)));
+    return torch::zeros({P, 8}).scatter_reduce(0, i.unsqueeze(1).expand({x.size(0), 8}), x,
+                                                "amax", /*include_self=*/false);
+  };
+  for (bool train : {true, false}) {
+    pfn->train(train);
+    SCOPED_TRACE(train ? "train" : "eval");
+    const auto fast = pfn->forward(pts, idx, P);
+    const auto ref = reference(idx);
+    EXPECT_TRUE(torch::allclose(fast, ref));
+    EXPECT_EQ(fast[2].abs().sum().item<float>(), 0.f);
+    const auto r = torch::rand({P, 8});
+    const auto ga = torch::autograd::grad({(fast * r).sum()}, {pfn->linear->weight});
+    const auto gb = torch::autograd::grad({(ref * r).sum()}, {pfn->linear->weight});
+    EXPECT_TRUE(torch::allclose(ga[0], gb[0], 1e-4, 1e-5));
+  }
+  const auto shuffled = torch::tensor({0, 3, 0, 1, 3, 0, 4, 6, 4, 4, 4}, torch::kInt64);
+  EXPECT_TRUE(torch::allclose(pfn->forward(pts, shuffled, P), reference(shuffled)));
+}
+
 // ---------------------------------------------------------------------------------------------
 // Anchors, coder, targets
 
