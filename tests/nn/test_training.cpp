@@ -245,6 +245,75 @@ TEST(Training, ResumeContinuesWithTheSameLosses) {
   fs::remove_all(dir);
 }
 
+// Every tensor of `a` equals the one of the same name in `b`, bit for bit (NaN never equals).
+::testing::AssertionResult bit_identical(const torch::OrderedDict<std::string, torch::Tensor>& a,
+                                         const torch::OrderedDict<std::string, torch::Tensor>& b) {
+  if (a.size() != b.size()) return ::testing::AssertionFailure() << a.size() << " vs " << b.size() << " tensors";
+  for (const auto& kv : a) {
+    const torch::Tensor* o = b.find(kv.key());
+    if (o == nullptr) return ::testing::AssertionFailure() << kv.key() << " missing";
+    if (!torch::equal(kv.value(), *o)) {
+      return ::testing::AssertionFailure()
+             << kv.key() << " differs by up to " << (kv.value() - *o).abs().max().item<double>();
+    }
+  }
+  return ::testing::AssertionSuccess();
+}
+
+TEST(Training, ResumedRunEndsBitIdenticalToAnUninterruptedOne) {
+  // K steps, a checkpoint, a fresh process's reload (new model, new optimizer from the file),
+  // M more steps == K + M steps in one go: every parameter, buffer and Adam moment bit for bit.
+  // A reload must not change how the model computes (memory format of the weights or of the
+  // optimizer state, a BN left in eval mode): the backbone runs channels-last.
+  lde::nn::set_torch_threads(1);
+  auto c = tiny();
+  c.train.batch_size = 2;
+  c.train.seed = 5;
+  c.train.augment.enabled = true;
+  c.train.checkpoint_every_steps = 1000;  // only the stop and the epoch ends write
+  const auto data = frames(5, 90, 3);  // 3 steps per epoch
+  const lde::nn::VectorSamples samples(data);
+  const fs::path dir = temp_dir("bit_resume");
+  const auto whole = lde::nn::train_detector(samples, c, run_options(dir / "whole.pt", 2));
+  auto part = run_options(dir / "parts.pt", 2);
+  part.max_steps = 2;  // K = 2: mid-epoch 1
+  (void)lde::nn::train_detector(samples, c, part);
+  part.max_steps = 0;
+  part.resume = true;  // M = 4, across an epoch end
+  const auto rest = lde::nn::train_detector(samples, c, part);
+  ASSERT_EQ(whole.losses.size(), 6u);
+  ASSERT_EQ(rest.losses.size(), 4u);
+  for (std::size_t i = 0; i < 4; ++i) EXPECT_EQ(rest.losses[i], whole.losses[2 + i]) << i;
+  const auto a = lde::nn::load_checkpoint(dir / "whole.pt", &c);
+  const auto b = lde::nn::load_checkpoint(dir / "parts.pt", &c);
+  ASSERT_TRUE(a.state && b.state);
+  EXPECT_EQ(b.state->step, 6);
+  EXPECT_TRUE(bit_identical(a.model->named_parameters(), b.model->named_parameters()));
+  EXPECT_TRUE(bit_identical(a.model->named_buffers(), b.model->named_buffers()));
+  // The Adam moments and step counts too (what the next resume would continue from).
+  auto moments = [&](const fs::path& ck, lde::nn::PointPillars& m) {
+    torch::optim::Adam opt(m->parameters(), torch::optim::AdamOptions(c.train.lr));
+    lde::nn::load_optimizer_state(ck, opt);
+    torch::OrderedDict<std::string, torch::Tensor> out;
+    std::size_t i = 0;
+    for (const auto& p : m->named_parameters()) {
+      const auto it = opt.state().find(c10::guts::to_string(p.value().unsafeGetTensorImpl()));
+      if (it == opt.state().end()) continue;
+      const auto& st = static_cast<torch::optim::AdamParamState&>(*it->second);
+      out.insert(p.key() + ".exp_avg", st.exp_avg());
+      out.insert(p.key() + ".exp_avg_sq", st.exp_avg_sq());
+      out.insert(p.key() + ".step", torch::tensor(st.step(), torch::kInt64));
+      ++i;
+    }
+    EXPECT_EQ(i, m->parameters().size());
+    return out;
+  };
+  auto ma = a.model, mb = b.model;
+  EXPECT_TRUE(bit_identical(moments(dir / "whole.pt", ma), moments(dir / "parts.pt", mb)));
+  lde::nn::set_torch_threads(0);
+  fs::remove_all(dir);
+}
+
 TEST(Training, ResumeKeepsTheStoredLearningRateUnlessOneIsGiven) {
   // LibTorch's Adam archive keeps the moments, not the rate: the TrainState does. A resumed run
   // keeps its rate (not the profile's); TrainRunOptions::resume_lr (--resume --lr) replaces it.
