@@ -5,6 +5,7 @@
 #include <dlfcn.h>
 
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
 #include <map>
 #include <random>
@@ -37,6 +38,20 @@ const lde::core::Frame& sim_frame(std::size_t i) {
 }
 
 const lde::core::PointCloud& sim_cloud(std::size_t i) { return sim_frame(i).agents.at(0).cloud; }
+
+/// LibTorch's thread count for every benchmark: $LDE_BENCH_THREADS if set (e.g. 1 on a shared
+/// machine, where a second thread that gets no core stalls the first at every parallel region),
+/// else every hardware thread. Returns the count in use.
+int set_bench_threads() {
+  const char* e = std::getenv("LDE_BENCH_THREADS");
+  if (e == nullptr) return lde::nn::set_torch_threads(0);
+  char* end = nullptr;
+  const long n = std::strtol(e, &end, 10);
+  if (end == e || *end != '\0' || n < 1 || n > 1024) {
+    throw lde::UsageError(std::string("LDE_BENCH_THREADS: '") + e + "' is not a thread count >= 1");
+  }
+  return lde::nn::set_torch_threads(static_cast<int>(n));
+}
 
 lde::nn::DetectorConfig profile(int which) {
   return lde::nn::load_profile(which == 0 ? "quick" : "paper");
@@ -77,7 +92,7 @@ void set_blas_threads(int n) {
 /// core (the machine's best; the program itself runs OpenBLAS on one thread, see set_torch_threads):
 /// the reference the models' GFLOP/s are compared with.
 void BM_Matmul(benchmark::State& state) {
-  const int threads = lde::nn::set_torch_threads(0);
+  const int threads = set_bench_threads();
   set_blas_threads(threads);
   const std::int64_t n = state.range(0);
   torch::manual_seed(0);
@@ -96,7 +111,7 @@ void BM_Matmul(benchmark::State& state) {
 /// The backbone and head alone (scatter output in, head output out): the part whose GFLOP/s can
 /// be compared with the matmul rate.
 void BM_BackboneForward(benchmark::State& state) {
-  lde::nn::set_torch_threads(0);
+  set_bench_threads();
   const auto c = profile(static_cast<int>(state.range(0)));
   torch::manual_seed(0);
   lde::nn::PointPillars model(c);
@@ -135,7 +150,7 @@ void BM_Pillarize(benchmark::State& state) {
 }
 
 void BM_Inference(benchmark::State& state) {
-  lde::nn::set_torch_threads(0);
+  set_bench_threads();
   const auto c = profile(static_cast<int>(state.range(0)));
   torch::manual_seed(0);
   lde::nn::Detector det{lde::nn::PointPillars(c)};
@@ -155,7 +170,7 @@ void BM_Inference(benchmark::State& state) {
 }
 
 void BM_TrainStep(benchmark::State& state) {
-  lde::nn::set_torch_threads(0);
+  set_bench_threads();
   auto c = profile(static_cast<int>(state.range(0)));
   torch::manual_seed(0);
   lde::nn::PointPillars model(c);
@@ -224,7 +239,7 @@ const lde::core::Frame& five_agent_frame() {
 /// fusion, decoder, NMS); argument 1: through the greedy planner under T = 300 ms (plan, encode,
 /// decode the packets).
 void BM_CpInference(benchmark::State& state) {
-  lde::nn::set_torch_threads(0);
+  set_bench_threads();
   torch::manual_seed(0);
   lde::nn::CpDetector det(lde::nn::CooperativeModel(profile(0), lde::nn::FusionOptions{}));
   const auto& frame = five_agent_frame();
