@@ -494,7 +494,12 @@ AdaptResult adapt_detector(Method method, const AdaptInputs& in, const AdaptOpti
     if (method == Method::st) {
       const std::int64_t g = ev.epoch - ev.epoch % o.st_regenerate_every;
       if (st_generated_at != g) {
-        if (g == 0 && in.labels && ev.step_in_epoch == 0) {
+        // The labels of epochs [0, every) are the source model's (in.labels, made again by a
+        // resumed run: deterministic); later ones are regenerated at the first step of epoch g and
+        // kept in OUT.st.json, the previous regeneration in OUT.st.prev.json: a kill after the
+        // new file is written but before the next checkpoint resumes with the previous one.
+        const auto prev_path = with_suffix(in.out, ".st.prev.json");
+        if (g == 0 && in.labels) {
           samples.set_labels(*in.labels);
         } else if (ev.epoch == g && ev.step_in_epoch == 0) {
           log().info("st: regenerating the labels from the current model (epoch {})", ev.epoch + 1);
@@ -502,19 +507,26 @@ AdaptResult adapt_detector(Method method, const AdaptInputs& in, const AdaptOpti
           LabelSet st = self_training_labels(det, *in.target, adapt_idx, st_options, o.show_progress);
           ev.model->train();
           st.provenance = {{"method", "st"}, {"regenerated_at_epoch", g}};
+          std::error_code ec;
+          if (std::filesystem::exists(st_path)) std::filesystem::rename(st_path, prev_path, ec);
           write_label_set(st, st_path);
           samples.set_labels(st);
         } else {
-          if (!std::filesystem::exists(st_path)) {
-            throw DataError(st_path.string(), "", "--resume: the self-training labels of epoch " +
-                                                      std::to_string(g + 1) + " are missing");
+          std::optional<LabelSet> found;
+          for (const auto& p : {st_path, prev_path}) {
+            if (!std::filesystem::exists(p)) continue;
+            LabelSet st = read_label_set(p);
+            if (st.provenance.value("regenerated_at_epoch", std::int64_t{-1}) == g) {
+              found = std::move(st);
+              break;
+            }
           }
-          const LabelSet st = read_label_set(st_path);
-          if (st.provenance.value("regenerated_at_epoch", std::int64_t{-1}) != g) {
+          if (!found) {
             throw DataError(st_path.string(), "provenance.regenerated_at_epoch",
-                            "holds the labels of another epoch than " + std::to_string(g + 1));
+                            "--resume: neither it nor " + prev_path.filename().string() +
+                                " holds the self-training labels of epoch " + std::to_string(g + 1));
           }
-          samples.set_labels(st);
+          samples.set_labels(*found);
         }
         st_generated_at = g;
       }

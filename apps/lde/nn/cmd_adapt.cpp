@@ -90,7 +90,7 @@ int run(AdaptArgs& a) {
     if (m != a.labels.method && !(method == adapt::Method::lde && m == "lde-full")) {
       log().warn("{} holds labels of method '{}', used for --method {}", a.labels_file, m, a.labels.method);
     }
-  } else if (label_method && !(method == adapt::Method::st && o.resume)) {
+  } else if (label_method) {  // st resumed too: its first labels are the source model's (cached)
     adapt::LabelInputs in;
     in.dataset = target.get();
     in.data_name = a.labels.data;
