@@ -905,19 +905,23 @@ std::vector<Table> Runner::tables(std::map<int, RunResult>& res, json& intervals
     return cell(it->second, res, f).mean();
   };
 
+  // Tables I and I-b: a "Method" column, then two columns per domain · setup.
+  const auto domain_setup_columns = [&](Table& t, const char* a, const char* b) {
+    t.columns = {"Method"};
+    for (const auto& [d, data] : c_.domains) {
+      for (const auto& s : c_.setups) {
+        t.groups.push_back({d + " · " + s, 2});
+        t.columns.push_back(a);
+        t.columns.push_back(b);
+      }
+    }
+  };
   // Table I
   {
     Table t;
     t.id = "I";
     t.title = "test AP after adaptation, per target domain and pretrained setup";
-    t.columns = {"Method"};
-    for (const auto& [d, data] : c_.domains) {
-      for (const auto& s : c_.setups) {
-        t.groups.push_back({d + " · " + s, 2});
-        t.columns.push_back("AP@0.3");
-        t.columns.push_back("AP@0.5");
-      }
-    }
+    domain_setup_columns(t, "AP@0.3", "AP@0.5");
     std::vector<std::vector<std::pair<std::size_t, std::optional<double>>>> ranks(t.columns.size());
     for (Method m : c_.methods) {
       std::vector<std::string> row{std::string(adapt::to_string(m))};
@@ -944,14 +948,7 @@ std::vector<Table> Runner::tables(std::map<int, RunResult>& res, json& intervals
     Table t;
     t.id = "I-b";
     t.title = "AP@0.5 differences with paired sequence-bootstrap 95% intervals";
-    t.columns = {"Method"};
-    for (const auto& [d, data] : c_.domains) {
-      for (const auto& s : c_.setups) {
-        t.groups.push_back({d + " · " + s, 2});
-        t.columns.push_back("vs pretrained");
-        t.columns.push_back("vs lde");
-      }
-    }
+    domain_setup_columns(t, "vs pretrained", "vs lde");
     auto matched = [&](const std::vector<int>& runs) {
       std::vector<std::vector<eval::MatchedFrame>> m;
       for (int r : runs)
