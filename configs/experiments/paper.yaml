@@ -30,6 +30,7 @@ tables:
   budgets_ms: [10, 30, 100, 300, 500]
   taus: [0.15, 0.25, 0.35]
   eps: [[0.95, 0.8], [1, 1]]
+  lrs: [1.0e-5, 1.0e-4, 1.0e-3]   # issue 13: is LDE "hyperparameter-insensitive"? (val AP@0.5)
   focus_domain: v2xsim
   focus_setup: setup2
 bootstrap: {replicates: 1000, seed: 0}

@@ -25,4 +25,5 @@ tables:
   budgets_ms: [10, 300]
   taus: [0.25, 0.35]
   eps: [[0.95, 0.8], [1, 1]]
+  lrs: [0.0001, 0.001]
 bootstrap: {replicates: 200, seed: 0}

@@ -228,11 +228,15 @@ ExperimentConfig parse_experiment_config(const std::string& text, const std::str
     if (!(c.labels.tau >= 0 && c.labels.tau < 1)) r.fail(n["tau"], "labels.tau", "must be in [0, 1)");
   }
   if (const YAML::Node n = root["tables"]) {
-    r.map(n, "tables", {"label_quality", "ablation", "budgets_ms", "taus", "eps", "focus_domain", "focus_setup"});
+    r.map(n, "tables", {"label_quality", "ablation", "budgets_ms", "taus", "eps", "lrs", "focus_domain", "focus_setup"});
     r.get(n, "tables", "label_quality", c.tables.label_quality);
     r.get(n, "tables", "ablation", c.tables.ablation);
     if (n["budgets_ms"]) c.tables.budgets_ms = r.list<double>(n["budgets_ms"], "tables.budgets_ms");
     if (n["taus"]) c.tables.taus = r.list<double>(n["taus"], "tables.taus");
+    if (n["lrs"]) c.tables.lrs = r.list<double>(n["lrs"], "tables.lrs");
+    for (std::size_t i = 0; i < c.tables.lrs.size(); ++i) {
+      if (!(c.tables.lrs[i] > 0 && std::isfinite(c.tables.lrs[i]))) r.fail(n["lrs"][i], fmt::format("tables.lrs[{}]", i), "must be > 0");
+    }
     if (const YAML::Node e = n["eps"]) {
       if (!e.IsSequence()) r.fail(e, "tables.eps", "must be a list of [eps_max, eps_min] pairs");
       c.tables.eps.clear();
@@ -297,6 +301,12 @@ void validate(const ExperimentConfig& c) {
   if (!has_lde && (c.tables.ablation || !c.tables.budgets_ms.empty() || !c.tables.taus.empty())) {
     throw ConfigError(src, "tables", "Tables III–V vary lde: add lde to methods or turn them off");
   }
+  const bool has_lr_method = std::any_of(c.methods.begin(), c.methods.end(), [](adapt::Method m) {
+    return m == adapt::Method::st || m == adapt::Method::cp4adaptation || m == adapt::Method::lde;
+  });
+  if (!c.tables.lrs.empty() && !has_lr_method) {
+    throw ConfigError(src, "tables.lrs", "varies st, cp4adaptation and lde: add one of them to methods or drop lrs");
+  }
 }
 
 nlohmann::ordered_json to_json(const SimData& d) {
@@ -328,7 +338,7 @@ nlohmann::ordered_json to_json(const ExperimentConfig& c) {
   if (c.adapt.batch_size) j["adapt"]["batch_size"] = *c.adapt.batch_size;
   j["labels"] = {{"budget_ms", c.labels.budget_ms}, {"tau", c.labels.tau}};
   j["tables"] = {{"label_quality", c.tables.label_quality}, {"ablation", c.tables.ablation},
-                 {"budgets_ms", c.tables.budgets_ms}, {"taus", c.tables.taus}, {"eps", c.tables.eps},
+                 {"budgets_ms", c.tables.budgets_ms}, {"taus", c.tables.taus}, {"eps", c.tables.eps}, {"lrs", c.tables.lrs},
                  {"focus_domain", c.tables.focus_domain}, {"focus_setup", c.tables.focus_setup}};
   j["bootstrap"] = {{"replicates", c.bootstrap.replicates}, {"seed", c.bootstrap.seed}};
   return j;

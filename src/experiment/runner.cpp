@@ -146,6 +146,7 @@ struct Variant {
   std::array<double, 2> eps{0.95, 0.8};
   std::optional<bool> fov;             // unset: the method's
   bool curriculum = true;
+  std::optional<double> lr;            // unset: the config's adapt.lr
 };
 
 struct Run {
@@ -160,7 +161,8 @@ struct RunResult {
   bool done = false;
   double ap30 = 0, ap50 = 0, ap70 = 0;
   std::vector<eval::MatchedFrame> matched;  // test frames in split order (thresholds 0.3, 0.5)
-  json curve = json::array();
+  json curve = json::array();              // val AP per epoch
+  std::optional<double> val50;             // val AP@0.5 of the last epoch (the evaluated model)
   json labels;  // label quality and sharing of its label set (null when none)
 };
 
@@ -253,6 +255,7 @@ class Runner {
   std::map<std::string, std::vector<int>> ablation_;  // "fs,fov,ccl" -> runs
   std::map<std::pair<std::string, double>, std::vector<int>> budget_;
   std::map<std::tuple<double, double, double>, std::vector<int>> tau_eps_;
+  std::map<std::pair<Method, double>, std::vector<int>> lr_;
 };
 
 void Runner::load_manifest() {
@@ -476,6 +479,7 @@ json variant_json(const Variant& v) {
   json j{{"sharing", v.sharing}, {"budget_ms", v.budget_ms}, {"tau", v.tau}, {"eps", v.eps},
          {"curriculum", v.curriculum}};
   j["fov"] = v.fov ? json(*v.fov) : json(nullptr);
+  if (v.lr) j["lr"] = *v.lr;
   return j;
 }
 
@@ -559,7 +563,8 @@ int Runner::run_index(Run r) {
   Stage a;
   a.kind = "adapt";
   a.what = {{"method", std::string(adapt::to_string(m))}, {"model", stages_[model].key}, {"data", stages_[data].key},
-            {"epochs", c_.adapt.epochs}, {"lr", c_.adapt.lr}, {"limit", c_.adapt.limit}, {"val_limit", c_.adapt.val_limit}};
+            {"epochs", c_.adapt.epochs}, {"lr", r.variant.lr.value_or(c_.adapt.lr)}, {"limit", c_.adapt.limit},
+            {"val_limit", c_.adapt.val_limit}};
   if (c_.adapt.batch_size) a.what["batch_size"] = *c_.adapt.batch_size;
   if (adapt::fine_tunes(m)) a.what["seed"] = r.seed;
   if (r.labels >= 0) a.what["labels"] = stages_[r.labels].key;
@@ -571,11 +576,12 @@ int Runner::run_index(Run r) {
     a.what["source_data"] = stages_[source_data].key;
   }
   a.key = digest(a.what);
-  a.name = fmt::format("adapt {} {} {}{}{}", r.domain, r.setup, adapt::to_string(m),
+  a.name = fmt::format("adapt {} {} {}{}{}{}", r.domain, r.setup, adapt::to_string(m),
                        adapt::fine_tunes(m) ? fmt::format(" seed {}", r.seed) : "",
+                       r.variant.lr ? fmt::format(" lr {:g}", *r.variant.lr) : "",
                        r.labels >= 0 && adapt::needs_cp_model(m) ? " [" + stages_[r.labels].name.substr(7) + "]" : "");
   a.partial = adapt::fine_tunes(m) ? "model.pt" : "";
-  const double frames = train_frames(data);
+  const double frames = train_frames(source_data >= 0 ? source_data : data);  // SN fine-tunes on source frames
   const double batch = c_.adapt.batch_size.value_or(profile_.train.batch_size);
   a.estimate_s = adapt::fine_tunes(m) ? c_.adapt.epochs * (frames / batch * stage_rate(c_.profile, 0.03, 0.15, 3.6) +
                                                            (c_.adapt.val_limit ? c_.adapt.val_limit : 12) * 0.05)
@@ -598,7 +604,7 @@ int Runner::run_index(Run r) {
     }
     adapt::AdaptOptions ao;
     ao.epochs = c_.adapt.epochs;
-    ao.lr = c_.adapt.lr;
+    ao.lr = run.variant.lr.value_or(c_.adapt.lr);
     ao.curriculum = run.variant.curriculum;
     ao.limit = c_.adapt.limit;
     ao.val_limit = c_.adapt.val_limit;
@@ -663,6 +669,10 @@ void Runner::plan() {
   }
   for (Method m : c_.methods)
     if (std::find(order.begin(), order.end(), m) == order.end()) order.push_back(m);
+  const std::string fd = c_.tables.focus_domain, fs_ = c_.tables.focus_setup;
+  const bool has_lde = std::find(c_.methods.begin(), c_.methods.end(), Method::lde) != c_.methods.end();
+  // Seed by seed, every table: a run stopped after its first seed has all five tables with one
+  // seed rather than Table I with three and nothing else.
   for (auto seed : c_.seeds) {
     for (const auto& [d, data] : c_.domains) {
       for (const auto& s : setups) {
@@ -673,13 +683,9 @@ void Runner::plan() {
         }
       }
     }
-  }
-  const std::string fd = c_.tables.focus_domain, fs_ = c_.tables.focus_setup;
-  const bool has_lde = std::find(c_.methods.begin(), c_.methods.end(), Method::lde) != c_.methods.end();
-  if (!has_lde) return;
-  // Table III: LDE with one component off at a time (paper Table III), and the full method.
-  if (c_.tables.ablation) {
-    for (auto seed : c_.seeds) {
+    if (!has_lde) continue;
+    // Table III: LDE with one component off at a time (paper Table III), and the full method.
+    if (c_.tables.ablation) {
       Variant no_ccl = base, no_fov = base, random = base;
       no_ccl.curriculum = false;
       no_fov.fov = false;
@@ -689,21 +695,26 @@ void Runner::plan() {
       ablation_["0,1,1"].push_back(make(fd, fs_, Method::lde, seed, random));
       ablation_["1,1,1"].push_back(make(fd, fs_, Method::lde, seed, base));
     }
-  }
-  // Table IV: the budget T, every domain.
-  for (const auto& [d, data] : c_.domains) {
-    for (double t : c_.tables.budgets_ms) {
-      for (auto seed : c_.seeds) {
+    // Table IV: the budget T, every domain.
+    for (const auto& [d, data] : c_.domains) {
+      for (double t : c_.tables.budgets_ms) {
         Variant v = base;
         v.budget_ms = t;
         budget_[{d, t}].push_back(make(d, fs_, Method::lde, seed, v));
       }
     }
-  }
-  // Table V: τ × (ε_max, ε_min) on the focus domain.
-  for (double tau : c_.tables.taus) {
-    for (const auto& eps : c_.tables.eps) {
-      for (auto seed : c_.seeds) {
+    // Learning-rate sensitivity on the focus domain and setup.
+    for (double lr : c_.tables.lrs) {
+      for (Method m : {Method::st, Method::cp4adaptation, Method::lde}) {
+        if (std::find(c_.methods.begin(), c_.methods.end(), m) == c_.methods.end()) continue;
+        Variant v = base;
+        if (lr != c_.adapt.lr) v.lr = lr;  // the config's own rate is Table I's run
+        lr_[{m, lr}].push_back(make(fd, fs_, m, seed, v));
+      }
+    }
+    // Table V: τ × (ε_max, ε_min) on the focus domain.
+    for (double tau : c_.tables.taus) {
+      for (const auto& eps : c_.tables.eps) {
         Variant v = base;
         v.tau = tau;
         v.eps = eps;
@@ -811,6 +822,7 @@ RunResult Runner::result_of(int run) {
       for (const auto& e : read_json(rec).value("history", json::array())) {
         if (e.contains("val") && !e["val"].is_null()) {
           res.curve.push_back({{"epoch", e["epoch"]}, {"ap30", e["val"].value("ap30", 0.0)}, {"ap50", e["val"].value("ap50", 0.0)}});
+          res.val50 = e["val"].value("ap50", 0.0);
         }
       }
     }
@@ -1108,6 +1120,31 @@ std::vector<Table> Runner::tables(std::map<int, RunResult>& res, json& intervals
     }
     t.note = "τ: the CP score threshold of the labels (and the curriculum's last stage); ε: the box shrink of the "
              "FoV filter (eq. 7; 1, 1 = no shrink). The pretrained model does not depend on them.";
+    out.push_back(std::move(t));
+  }
+  // Learning-rate sensitivity: val AP@0.5 of the last epoch (the test split chooses nothing).
+  if (!lr_.empty()) {
+    Table t;
+    t.id = "L";
+    t.title = "learning-rate sensitivity on " + fd + " · " + fs_ + " (val AP@0.5, last epoch)";
+    t.columns = {"Method"};
+    for (double lr : c_.tables.lrs) t.columns.push_back(fmt::format("lr {:g}", lr));
+    for (Method m : {Method::st, Method::cp4adaptation, Method::lde}) {
+      if (std::find(c_.methods.begin(), c_.methods.end(), m) == c_.methods.end()) continue;
+      std::vector<std::string> row{std::string(adapt::to_string(m))};
+      for (double lr : c_.tables.lrs) {
+        CellValue v;
+        const auto& runs = lr_.at({m, lr});
+        v.expected = runs.size();
+        for (int r : runs)
+          if (res.at(r).done && res.at(r).val50) v.v.push_back(*res.at(r).val50);
+        row.push_back(v.text());
+      }
+      t.rows.push_back(row);
+    }
+    t.note = fmt::format("Each method's AP@0.5 on the {} val split after {} epochs (Adam) at each rate; the tables "
+                         "above use lr {:g} for every method. {}.",
+                         fd, c_.adapt.epochs, c_.adapt.lr, seeds);
     out.push_back(std::move(t));
   }
   // Communication statistics of every CP label set.

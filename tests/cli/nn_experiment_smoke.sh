@@ -15,7 +15,7 @@ fail=0
 # --- the tiny experiment: every method, every table ----------------------------------------------
 check "tiny experiment" 0 "experiment tiny done" -- \
   "$lde" experiment --config "$root/configs/experiments/tiny.yaml" --out "$T/tiny" --threads 2
-for t in "Table I:" "Table I-b:" "Table II:" "Table III:" "Table IV:" "Table V:"; do
+for t in "Table I:" "Table I-b:" "Table II:" "Table III:" "Table IV:" "Table V:" "Table L:"; do
   grep -q "### $t" "$T/tiny/tables.md" || { echo "FAIL tables.md lacks $t"; fail=1; }
 done
 python3 - "$T/tiny" <<'PY' || fail=1
@@ -27,8 +27,12 @@ methods = {x["method"] for x in r["runs"]}
 assert len(methods) == 10, methods
 assert all(x["test"] is not None and "ap50" in x["test"] for x in r["runs"])
 assert any(len(x["val_curve"]) == 2 for x in r["runs"] if x["method"] == "lde")
-assert {t["id"] for t in r["tables"]} >= {"I", "I-b", "II", "III", "IV", "V"}
+assert {t["id"] for t in r["tables"]} >= {"I", "I-b", "II", "III", "IV", "V", "L"}
 assert r["intervals"], "no bootstrap intervals"
+L = next(t for t in r["tables"] if t["id"] == "L")
+assert [row[0] for row in L["rows"]] == ["st", "cp4adaptation", "lde"], L["rows"]
+assert all(c not in ("", "…") for row in L["rows"] for c in row[1:]), L["rows"]
+assert {x["method"] for x in r["runs"] if x["variant"].get("lr") == 0.001} == {"st", "cp4adaptation", "lde"}
 html = open(f"{d}/report.html").read()
 assert html.count("data:image/png;base64,") >= 2 and "<svg" in html and "Table V" in html
 assert "<script" not in html

@@ -63,6 +63,7 @@ TEST(ExperimentConfig, BadValuesAreNamed) {
   EXPECT_EQ(error_of(std::string(kMinimal) + "seeds: [1, 1]\n").key(), "seeds");
   EXPECT_EQ(error_of(std::string(kMinimal) + "labels: {tau: 1.5}\n").key(), "labels.tau");
   EXPECT_EQ(error_of(std::string(kMinimal) + "tables: {eps: [[0.8, 0.9]]}\n").key(), "tables.eps[0]");
+  EXPECT_EQ(error_of(std::string(kMinimal) + "tables: {lrs: [1.0e-5, -1]}\n").key(), "tables.lrs[1]");
   EXPECT_EQ(error_of(std::string(kMinimal) + "setups: [setup3]\n").key(), "setups[0]");
   std::string bad_method = kMinimal;
   bad_method.replace(bad_method.find("lde]"), 3, "ldx");
@@ -88,10 +89,14 @@ TEST(ExperimentConfig, TablesThatVaryLdeNeedIt) {
   no_lde.replace(no_lde.find(", lde]"), 6, "]");
   EXPECT_EQ(error_of(no_lde).key(), "tables");
   EXPECT_NO_THROW(parse_experiment_config(no_lde + "tables: {ablation: false, budgets_ms: [], taus: []}\n", "x.yaml"));
+  // The learning-rate table varies st, cp4adaptation and lde: it needs one of them.
+  EXPECT_EQ(error_of(no_lde + "tables: {ablation: false, budgets_ms: [], taus: [], lrs: [1.0e-4]}\n").key(), "tables.lrs");
+  EXPECT_EQ(parse_experiment_config(std::string(kMinimal) + "tables: {lrs: [1.0e-5, 1.0e-4]}\n", "x.yaml").tables.lrs,
+            (std::vector<double>{1e-5, 1e-4}));
 }
 
 TEST(ExperimentConfig, ShippedConfigsLoad) {
-  for (const char* name : {"tiny", "demo", "paper"}) {
+  for (const char* name : {"tiny", "demo", "reduced", "paper"}) {
     const std::string path = std::string(LDE_SOURCE_DIR) + "/configs/experiments/" + name + ".yaml";
     EXPECT_NO_THROW(load_experiment_config(path)) << path;
   }

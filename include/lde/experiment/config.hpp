@@ -66,6 +66,9 @@ struct TablesSpec {
   std::vector<double> budgets_ms{10, 30, 100, 300, 500};  // Table IV (empty: none)
   std::vector<double> taus{0.15, 0.25, 0.35};             // Table V (empty: none)
   std::vector<std::array<double, 2>> eps{{0.95, 0.8}, {1.0, 1.0}};  // Table V: (ε_max, ε_min)
+  /// Learning-rate sensitivity (not a table of the paper, which calls LDE "hyperparameter-
+  /// insensitive"): st, cp4adaptation and lde at each rate, val AP@0.5 of the last epoch (empty: none).
+  std::vector<double> lrs;
   std::string focus_domain;  // Tables III and V; default: the first domain
   std::string focus_setup;   // Tables III–V; default: the last setup
 };
