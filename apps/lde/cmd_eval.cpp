@@ -7,6 +7,7 @@
 #include <optional>
 
 #include "command.hpp"
+#include "data_args.hpp"
 #include "eval_inputs.hpp"
 #include "lde/comm/record.hpp"
 #include "lde/core/error.hpp"
@@ -19,14 +20,11 @@
 
 namespace {
 
-struct EvalArgs {
+struct EvalArgs : lde::cli::DataArgs {
+  EvalArgs() { split = "test"; }
   std::string pred;
   std::string model;
   std::string gt;
-  std::string data;
-  std::string format;
-  std::string split = "test";
-  std::size_t limit = 0;  // first N frames of the split (0: all)
   int min_points = 1;  // DESIGN §11
   std::string visible_to = "learner";
   bool per_frame_sort = false;  // DESIGN §11: global sort by default
@@ -156,24 +154,7 @@ int run(const EvalArgs& a) {
     if (const auto it = f.extra.find("sharing"); it != f.extra.end()) records.push_back(*it);
   }
   const json sharing = lde::comm::summarize_records(records, pred_source);
-  if (!sharing.is_null()) {
-    const auto ratio = sharing["utility_ratio"];
-    std::printf(
-        "sharing %s, T = %s ms, %zu frames, %.2f CAVs/frame: %.0f bytes/frame (+%.0f request), "
-        "%.1f cells/frame, latency %.2f ms mean / %.2f max, %zu frames over T, utility captured "
-        "%s of available\n",
-        sharing["policy"].get<std::string>().c_str(),
-        sharing["budget_ms"].is_null() ? "inf" : fmt::format("{:g}", sharing["budget_ms"].get<double>()).c_str(),
-        sharing["frames"].get<std::size_t>(), sharing["cavs_per_frame"].get<double>(),
-        sharing["packet_bytes"].get<double>(), sharing["request_bytes"].get<double>(),
-        sharing["cells_sent"].get<double>(), sharing["latency_ms"].get<double>(),
-        sharing["max_latency_ms"].get<double>(), sharing["frames_over_budget"].get<std::size_t>(),
-        ratio.is_null() ? "n/a" : fmt::format("{:.1f}%", 100.0 * ratio.get<double>()).c_str());
-    if (!sharing["utility_lp_ratio"].is_null()) {
-      std::printf("sharing utility / LP upper bound of problem (5): %.4f (worst frame %.4f)\n",
-                  sharing["utility_lp_ratio"].get<double>(), sharing["utility_lp_ratio_worst_frame"].get<double>());
-    }
-  }
+  std::fputs(lde::comm::format_summary(sharing).c_str(), stdout);
 
   if (!a.json_out.empty()) {
     ordered_json protocol;
@@ -220,13 +201,13 @@ lde::cli::Register reg{
                                    "Run this detector on --data instead of reading --pred");
       pred->excludes(model);
       auto* gt = app.add_option("--gt", a->gt, "Ground truth: detections JSON (e.g. from lde gt)");
-      auto* data = app.add_option(
-          "--data", a->data, "Take the ground truth from this dataset (dir or sim:PRESET[:SEED])");
-      gt->excludes(data);
-      auto* fmt = app.add_option("--format", a->format, "Force a dataset reader for --data");
-      auto* split = app.add_option("--split", a->split,
-                                   "Split of --data: train (= adaptation), val, test, all")
-                        ->capture_default_str();
+      lde::cli::DataHelp help;
+      help.data = "Take the ground truth from this dataset (dir or sim:PRESET[:SEED])";
+      help.split = "Split of --data: train (= adaptation), val, test, all";
+      help.limit = "With --data: only the first N frames of the split (0: all)";
+      help.required = false;  // or --gt
+      const lde::cli::DataOptions data = lde::cli::add_data_options(app, *a, help);
+      gt->excludes(data.data);
       auto* k =
           app.add_option("--min-points", a->min_points,
                          "With --data: an object counts with >= K LiDAR points (0: all in range)")
@@ -238,10 +219,7 @@ lde::cli::Register reg{
                  "With --data: points counted in the learner's scan or in any agent's (OpenCOOD)")
               ->capture_default_str()
               ->check(CLI::IsMember({"learner", "any"}));
-      auto* limit = app.add_option("--limit", a->limit,
-                                   "With --data: only the first N frames of the split (0: all)")
-                        ->capture_default_str();
-      for (auto* o : {fmt, split, k, vis, limit}) o->excludes(gt);
+      for (auto* o : {data.format, data.split, k, vis, data.limit}) o->excludes(gt);
       app.add_flag("--per-frame-sort", a->per_frame_sort,
                    "Rank detections frame by frame as OpenCOOD's original eval_utils (default: "
                    "global sort)");

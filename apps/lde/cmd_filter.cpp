@@ -9,6 +9,7 @@
 #include <utility>
 
 #include "command.hpp"
+#include "data_args.hpp"
 #include "lde/core/error.hpp"
 #include "lde/core/log.hpp"
 #include "lde/data/label_filter.hpp"
@@ -18,13 +19,10 @@
 
 namespace {
 
-struct FilterArgs {
+struct FilterArgs : lde::cli::DataArgs {
+  FilterArgs() { split = "train"; }  // the adaptation split (DESIGN §5)
   std::string labels;
-  std::string data;
-  std::string format;
-  std::string split = "train";  // the adaptation split (DESIGN §5)
   std::string out;
-  std::size_t limit = 0;  // 0: every frame of the split
   bool no_shrink = false, no_los = false, no_los_boxes = false, no_los_points = false;
   bool no_occlusion = false, no_range = false;
   lde::data::LabelFilterOptions opt;
@@ -103,16 +101,11 @@ lde::cli::Register reg{
       app.add_option("--labels", a->labels,
                      "Labels: detections JSON in the learner frame (CP boxes)")
           ->required();
-      app.add_option("--data", a->data,
-                     "Dataset with the learner's clouds: a directory or sim:PRESET[:SEED]")
-          ->required();
-      app.add_option("--format", a->format,
-                     "Force a dataset reader (native, ...); default: auto-detect");
-      app.add_option("--split", a->split, "Split: train (= adaptation), val, test, all")
-          ->capture_default_str();
+      lde::cli::DataHelp help;
+      help.data = "Dataset with the learner's clouds: a directory or sim:PRESET[:SEED]";
+      help.limit = "Filter only the first N frames of the split (0: all)";
+      lde::cli::add_data_options(app, *a, help);
       app.add_option("--out", a->out, "Output: the filtered labels (detections JSON)")->required();
-      app.add_option("--limit", a->limit, "Filter only the first N frames of the split (0: all)")
-          ->capture_default_str();
       app.add_flag("--no-shrink", a->no_shrink, "Ablation: no eq. (7) shrink (epsilon = 1)");
       app.add_flag("--no-los", a->no_los, "Ablation: no line-of-sight test");
       app.add_flag("--no-los-boxes", a->no_los_boxes,

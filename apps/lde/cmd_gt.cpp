@@ -4,6 +4,7 @@
 #include <cstdio>
 
 #include "command.hpp"
+#include "data_args.hpp"
 #include "eval_inputs.hpp"
 #include "lde/core/log.hpp"
 #include "lde/data/open.hpp"
@@ -11,11 +12,8 @@
 
 namespace {
 
-struct GtArgs {
-  std::string data;
-  std::string format;
-  std::string split = "test";
-  std::size_t limit = 0;  // first N frames of the split (0: all)
+struct GtArgs : lde::cli::DataArgs {
+  GtArgs() { split = "test"; }
   int min_points = 1;  // DESIGN §11: >= 1 point in the learner's own scan
   std::string visible_to = "learner";
   std::string out;
@@ -25,11 +23,7 @@ lde::cli::Register reg{
     "gt", "Write the learner's ground truth of a dataset split as detections JSON",
     [](CLI::App& app) {
       auto a = std::make_shared<GtArgs>();
-      app.add_option("--data", a->data, "Dataset: a directory or sim:PRESET[:SEED]")->required();
-      app.add_option("--format", a->format,
-                     "Force a dataset reader (native, ...); default: auto-detect");
-      app.add_option("--split", a->split, "Split: train (= adaptation), val, test, all")
-          ->capture_default_str();
+      lde::cli::add_data_options(app, *a);
       app.add_option("--min-points", a->min_points,
                      "An object counts with at least K LiDAR points (0: every object in range)")
           ->capture_default_str()
@@ -39,8 +33,6 @@ lde::cli::Register reg{
                      "as OpenCOOD)")
           ->capture_default_str()
           ->check(CLI::IsMember({"learner", "any"}));
-      app.add_option("--limit", a->limit, "Only the first N frames of the split (0: all)")
-          ->capture_default_str();
       app.add_option("--out", a->out, "Output JSON file")->required();
       return [a] {
         lde::data::OpenOptions open;

@@ -5,6 +5,8 @@
 #include <limits>
 #include <string>
 
+#include <fmt/format.h>
+
 #include "lde/core/error.hpp"
 
 namespace lde::comm {
@@ -101,6 +103,44 @@ nlohmann::json summarize_records(const std::vector<nlohmann::json>& records, con
           {"utility_available", available / n},
           {"utility_ratio", available > 0 ? nlohmann::json(captured / available) : nlohmann::json()},
           {"frames_over_budget", over}};
+}
+
+nlohmann::json to_json(const SharingOptions& s) {
+  return {{"policy", s.policy},
+          {"budget_ms", std::isfinite(s.budget_ms) ? nlohmann::json(s.budget_ms) : nlohmann::json()},
+          {"cell", {s.cell_h, s.cell_w}},
+          {"dtype", std::string(to_string(s.dtype))},
+          {"count_requests_in_budget", s.count_requests_in_budget},
+          {"seed", s.seed},
+          {"random_positive_only", s.random_positive_only},
+          {"where2comm", {{"kernel", s.where2comm_kernel}, {"sigma", s.where2comm_sigma},
+                          {"threshold", s.where2comm_threshold}}}};
+}
+
+nlohmann::json to_json(const ChannelOptions& c) {
+  return {{"bandwidth_hz", c.bandwidth_hz},         {"tx_power_w", c.tx_power_w},
+          {"path_loss_exponent", c.path_loss_exponent}, {"noise_power_dbm", c.noise_power_dbm},
+          {"min_distance_m", c.min_distance_m},     {"rayleigh_fading", c.rayleigh_fading},
+          {"seed", c.seed}};
+}
+
+std::string format_summary(const nlohmann::json& s) {
+  if (s.is_null()) return {};
+  const nlohmann::json& ratio = s["utility_ratio"];
+  std::string out = fmt::format(
+      "sharing {}, T = {} ms, {} frames, {:.2f} CAVs/frame: {:.0f} bytes/frame (+{:.0f} request), {:.1f} "
+      "cells/frame, latency {:.2f} ms mean / {:.2f} max, {} frames over T, utility captured {} of available\n",
+      s["policy"].get<std::string>(),
+      s["budget_ms"].is_null() ? std::string("inf") : fmt::format("{:g}", s["budget_ms"].get<double>()),
+      s["frames"].get<std::size_t>(), s["cavs_per_frame"].get<double>(), s["packet_bytes"].get<double>(),
+      s["request_bytes"].get<double>(), s["cells_sent"].get<double>(), s["latency_ms"].get<double>(),
+      s["max_latency_ms"].get<double>(), s["frames_over_budget"].get<std::size_t>(),
+      ratio.is_null() ? std::string("n/a") : fmt::format("{:.1f}%", 100.0 * ratio.get<double>()));
+  if (!s["utility_lp_ratio"].is_null()) {
+    out += fmt::format("sharing utility / LP upper bound of problem (5): {:.4f} (worst frame {:.4f})\n",
+                       s["utility_lp_ratio"].get<double>(), s["utility_lp_ratio_worst_frame"].get<double>());
+  }
+  return out;
 }
 
 }  // namespace lde::comm

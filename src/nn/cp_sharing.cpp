@@ -5,6 +5,7 @@
 #include <string>
 
 #include "lde/comm/mckp.hpp"
+#include "lde/comm/record.hpp"
 #include "lde/core/error.hpp"
 
 namespace lde::nn {
@@ -16,20 +17,9 @@ FeatureSharing::FeatureSharing(comm::SharingOptions sharing, comm::ChannelOption
 }
 
 nlohmann::json FeatureSharing::options_json() const {
-  const auto& s = sharing_;
-  return {{"policy", s.policy},
-          {"budget_ms", std::isfinite(s.budget_ms) ? nlohmann::json(s.budget_ms) : nlohmann::json()},
-          {"cell", {s.cell_h, s.cell_w}},
-          {"dtype", std::string(comm::to_string(s.dtype))},
-          {"count_requests_in_budget", s.count_requests_in_budget},
-          {"seed", s.seed},
-          {"channel",
-           {{"bandwidth_hz", channel_.bandwidth_hz},
-            {"tx_power_w", channel_.tx_power_w},
-            {"path_loss_exponent", channel_.path_loss_exponent},
-            {"noise_power_dbm", channel_.noise_power_dbm},
-            {"rayleigh_fading", channel_.rayleigh_fading},
-            {"seed", channel_.seed}}}};
+  nlohmann::json j = comm::to_json(sharing_);
+  j["channel"] = comm::to_json(channel_);
+  return j;
 }
 
 torch::Tensor FeatureSharing::operator()(const core::Frame& frame, AgentMaps& maps) {

@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -94,6 +95,44 @@ TEST(SharingRecord, SummaryAveragesFramesAndCountsOverruns) {
     EXPECT_NE(std::string(e.what()).find("frames[1].sharing.packet_bytes"), std::string::npos) << e.what();
     EXPECT_NE(std::string(e.what()).find("p.json"), std::string::npos) << e.what();
   }
+}
+
+TEST(SharingRecord, OptionsJsonHasEveryPlannerAndChannelOption) {
+  lc::SharingOptions o;
+  o.policy = "where2comm";
+  o.where2comm_kernel = 7;
+  o.where2comm_sigma = 2.5;
+  o.where2comm_threshold = 0.2;
+  o.random_positive_only = true;
+  const auto j = lc::to_json(o);
+  EXPECT_EQ(j["policy"], "where2comm");
+  EXPECT_EQ(j["where2comm"]["kernel"].get<int>(), 7);
+  EXPECT_DOUBLE_EQ(j["where2comm"]["sigma"].get<double>(), 2.5);
+  EXPECT_DOUBLE_EQ(j["where2comm"]["threshold"].get<double>(), 0.2);
+  EXPECT_TRUE(j["random_positive_only"].get<bool>());
+  EXPECT_DOUBLE_EQ(j["budget_ms"].get<double>(), 300.0);
+  o.budget_ms = std::numeric_limits<double>::infinity();
+  EXPECT_TRUE(lc::to_json(o)["budget_ms"].is_null());  // T = ∞
+  lc::ChannelOptions c;
+  c.min_distance_m = 2.0;
+  const auto cj = lc::to_json(c);
+  EXPECT_DOUBLE_EQ(cj["min_distance_m"].get<double>(), 2.0);
+  EXPECT_DOUBLE_EQ(cj["path_loss_exponent"].get<double>(), 2.3);
+  EXPECT_TRUE(cj["rayleigh_fading"].get<bool>());
+}
+
+TEST(SharingRecord, SummaryFormatsAsOneLinePlusTheLpBound) {
+  EXPECT_EQ(lc::format_summary(nlohmann::json()), "");
+  lc::SharingOptions o;
+  o.budget_ms = 0.05;
+  const auto sc = scene(3);
+  auto rec = lc::selection_record(lc::select_features(sc.inputs(), o), sc.links);
+  const std::string line = lc::format_summary(lc::summarize_records({rec}, "p.json"));
+  EXPECT_EQ(line.rfind("sharing greedy, T = 0.05 ms, 1 frames, 3.00 CAVs/frame: ", 0), 0u) << line;
+  EXPECT_EQ(std::count(line.begin(), line.end(), '\n'), 1) << line;
+  rec["utility_lp_bound"] = rec["utility_captured"].get<double>() * 2;
+  const std::string two = lc::format_summary(lc::summarize_records({rec}, "p.json"));
+  EXPECT_NE(two.find("LP upper bound of problem (5): 0.5000 (worst frame 0.5000)"), std::string::npos) << two;
 }
 
 }  // namespace

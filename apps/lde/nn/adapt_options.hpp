@@ -7,20 +7,18 @@
 #include <memory>
 #include <string>
 
+#include "../data_args.hpp"
 #include "lde/adapt/labels.hpp"
 #include "lde/adapt/method.hpp"
 #include "lde/core/error.hpp"
 
 namespace lde::cli::adapt_args {
 
-struct LabelArgs {
+struct LabelArgs : DataArgs {
+  LabelArgs() { split = "train"; }  // the adaptation split
   std::string method;
   std::string model;
   std::string cp_model;
-  std::string data;
-  std::string format;
-  std::string split = "train";
-  std::size_t limit = 0;
   std::string sharing;           // empty: the method's policy
   std::string budget_ms = "300";
   bool no_fov_filter = false;
@@ -47,15 +45,19 @@ inline double parse_budget(const std::string& s) {
   return v;
 }
 
-inline void add_label_options(CLI::App& app, LabelArgs& a) {
+/// `with_split`: `lde labels` may make labels of another split; `lde adapt` adapts on the
+/// adaptation split only.
+inline void add_label_options(CLI::App& app, LabelArgs& a, bool with_split = false) {
   std::string methods;
   for (auto m : lde::adapt::all_methods()) methods += (methods.empty() ? "" : ", ") + std::string(lde::adapt::to_string(m));
   app.add_option("--method", a.method, "Adaptation method: " + methods)->required();
   app.add_option("--model", a.model, "The learner's source-trained PointPillars checkpoint")->required();
   app.add_option("--cp-model", a.cp_model, "The CP teacher (lde train-cp); lde, lde-full, cp4adaptation");
-  app.add_option("--data", a.data, "Target dataset: a directory or sim:PRESET[:SEED]")->required();
-  app.add_option("--format", a.format, "Force a dataset reader; default: auto-detect");
-  app.add_option("--limit", a.limit, "Only the first N adaptation frames (0: all)")->capture_default_str();
+  DataHelp help;
+  help.data = "Target dataset: a directory or sim:PRESET[:SEED]";
+  help.split = with_split ? "Split (the adaptation split is train)" : "";
+  help.limit = with_split ? "Only the first N frames of the split (0: all)" : "Only the first N adaptation frames (0: all)";
+  add_data_options(app, a, help);
   app.add_option("--sharing", a.sharing,
                  "Feature sharing: greedy, random, where2comm, full, all (default: the method's; "
                  "random is Table III's ablation)")

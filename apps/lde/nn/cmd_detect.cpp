@@ -9,6 +9,7 @@
 #include <limits>
 
 #include "../command.hpp"
+#include "../data_args.hpp"
 #include "../predict_hook.hpp"
 #include "lde/comm/packet.hpp"
 #include "lde/comm/record.hpp"
@@ -23,7 +24,8 @@
 
 namespace {
 
-struct DetectArgs {
+struct DetectArgs : lde::cli::DataArgs {
+  DetectArgs() { split = "test"; }
   std::string model;
   std::string cp_model;
   std::string share;
@@ -35,11 +37,7 @@ struct DetectArgs {
   bool no_fading = false;
   bool count_requests = false;
   bool lp_bound = false;
-  std::string data;
-  std::string format;
-  std::string split = "test";
   std::string out;
-  std::size_t limit = 0;
   int threads = 0;
   std::string device = "cpu";
 };
@@ -94,11 +92,8 @@ lde::cli::Register reg{
       planner_options.push_back(
           app.add_flag("--lp-bound", a->lp_bound,
                        "Record each frame's LP upper bound of problem (5): the planner's optimality gap"));
-      app.add_option("--data", a->data, "Dataset: a directory or sim:PRESET[:SEED]")->required();
-      app.add_option("--format", a->format, "Force a dataset reader; default: auto-detect");
-      app.add_option("--split", a->split, "Split: train (= adaptation), val, test, all")->capture_default_str();
+      lde::cli::add_data_options(app, *a);
       app.add_option("--out", a->out, "Detections JSON to write")->required();
-      app.add_option("--limit", a->limit, "Only the first N frames of the split (0: all)")->capture_default_str();
       app.add_option("--threads", a->threads, "LibTorch threads (0: all hardware threads)")
           ->capture_default_str()
           ->check(CLI::NonNegativeNumber);
@@ -171,18 +166,7 @@ lde::cli::Register reg{
             std::vector<nlohmann::json> records;
             for (const auto& f : set.frames) records.push_back(f.extra.at("sharing"));
             const nlohmann::json sum = lde::comm::summarize_records(records, a->out);
-            if (!sum.is_null()) {
-              std::printf("sharing %s, T = %s ms: %.0f bytes/frame, %.1f cells/frame, latency %.2f ms mean "
-                          "(max %.2f), utility captured %.1f%% of available\n",
-                          share.c_str(), so.budget_ms == std::numeric_limits<double>::infinity() ? "inf" : a->budget_ms.c_str(),
-                          sum["packet_bytes"].get<double>(), sum["cells_sent"].get<double>(),
-                          sum["latency_ms"].get<double>(), sum["max_latency_ms"].get<double>(),
-                          sum["utility_ratio"].is_null() ? 100.0 : 100.0 * sum["utility_ratio"].get<double>());
-              if (!sum["utility_lp_ratio"].is_null()) {
-                std::printf("utility / LP bound: %.4f over all frames, %.4f in the worst frame\n",
-                            sum["utility_lp_ratio"].get<double>(), sum["utility_lp_ratio_worst_frame"].get<double>());
-              }
-            }
+            std::fputs(lde::comm::format_summary(sum).c_str(), stdout);
           }
           set.extra["detector"]["checkpoint"] = a->cp_model;
         }

@@ -18,8 +18,7 @@ lde::cli::Register reg{
       auto a = std::make_shared<lde::cli::adapt_args::LabelArgs>();
       auto out = std::make_shared<std::string>();
       auto no_quality = std::make_shared<bool>(false);
-      lde::cli::adapt_args::add_label_options(app, *a);
-      app.add_option("--split", a->split, "Split (the adaptation split is train)")->capture_default_str();
+      lde::cli::adapt_args::add_label_options(app, *a, /*with_split=*/true);
       app.add_option("--out", *out, "Label file to write (detections JSON with provenance)")->required();
       app.add_flag("--no-quality", *no_quality, "Do not score the labels against the ground truth");
       return [a, out, no_quality] {

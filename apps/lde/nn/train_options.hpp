@@ -12,6 +12,7 @@
 #include <string>
 #include <thread>
 
+#include "../data_args.hpp"
 #include "lde/core/error.hpp"
 #include "lde/core/progress.hpp"
 #include "lde/core/log.hpp"
@@ -23,14 +24,11 @@
 
 namespace lde::cli::train {
 
-struct Args {
-  std::string data;
-  std::string format;
+struct Args : DataArgs {
+  Args() { split = "train"; }
   std::string profile = "quick";
-  std::string split = "train";
   int epochs = 0;
   std::string out;
-  std::size_t limit = 0;
   int threads = 0;
   std::string device = "cpu";
   bool resume = false;
@@ -49,17 +47,17 @@ struct Args {
 
 /// The options every trainer has; `what` names the checkpoint in the help ("Checkpoint", ...).
 inline void add_options(CLI::App& app, Args& a, const std::string& data_help, const std::string& what) {
-  app.add_option("--data", a.data, data_help)->required();
-  app.add_option("--format", a.format, "Force a dataset reader; default: auto-detect");
+  DataHelp help;
+  help.data = data_help;
+  help.split = "Training split";
+  help.limit = "Use only the first N frames of the split (0: all)";
+  add_data_options(app, a, help);
   app.add_option("--profile", a.profile, "Detector profile: tiny, quick, paper, or a .yaml file")
       ->capture_default_str();
-  app.add_option("--split", a.split, "Training split")->capture_default_str();
   app.add_option("--epochs", a.epochs, "Total epochs (a resumed run counts the earlier ones)")
       ->required()
       ->check(CLI::PositiveNumber);
   app.add_option("--out", a.out, what + " to write (atomically, during and after training)")->required();
-  app.add_option("--limit", a.limit, "Use only the first N frames of the split (0: all)")
-      ->capture_default_str();
   app.add_option("--threads", a.threads,
                  "LibTorch and pillarization threads per rank (0: the hardware threads, shared out "
                  "among the ranks on this machine)")

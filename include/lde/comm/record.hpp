@@ -2,6 +2,7 @@
 // The sharing accounting as JSON: one record per frame (written into each frame of a detections
 // file by `lde detect --share ...`) and their summary (printed by `lde eval` beside the AP).
 
+#include <string>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -28,5 +29,15 @@ namespace lde::comm {
 /// "frames[i].sharing.<key>") for a record missing a number; null for no records.
 [[nodiscard]] nlohmann::json summarize_records(const std::vector<nlohmann::json>& records,
                                                const std::string& source);
+
+/// Every option of the planner and of the channel as JSON, for provenance (`budget_ms` null for
+/// T = ∞; where2comm's kernel, σ and threshold, the random policy's seed and candidate rule).
+[[nodiscard]] nlohmann::json to_json(const SharingOptions& options);
+[[nodiscard]] nlohmann::json to_json(const ChannelOptions& options);
+
+/// The summary of `summarize_records` as the lines `lde detect --share` and `lde eval` print:
+/// policy, T, bytes, cells, latency, frames over T, utility captured (and the LP bound when
+/// recorded). Empty for a null summary.
+[[nodiscard]] std::string format_summary(const nlohmann::json& summary);
 
 }  // namespace lde::comm
