@@ -301,8 +301,8 @@ void validate(const ExperimentConfig& c) {
   if (!has_lde && (c.tables.ablation || !c.tables.budgets_ms.empty() || !c.tables.taus.empty())) {
     throw ConfigError(src, "tables", "Tables III–V vary lde: add lde to methods or turn them off");
   }
-  const bool has_lr_method = std::any_of(c.methods.begin(), c.methods.end(), [](adapt::Method m) {
-    return m == adapt::Method::st || m == adapt::Method::cp4adaptation || m == adapt::Method::lde;
+  const bool has_lr_method = std::any_of(kLrTableMethods.begin(), kLrTableMethods.end(), [&](adapt::Method m) {
+    return std::find(c.methods.begin(), c.methods.end(), m) != c.methods.end();
   });
   if (!c.tables.lrs.empty() && !has_lr_method) {
     throw ConfigError(src, "tables.lrs", "varies st, cp4adaptation and lde: add one of them to methods or drop lrs");

@@ -705,7 +705,7 @@ void Runner::plan() {
     }
     // Learning-rate sensitivity on the focus domain and setup.
     for (double lr : c_.tables.lrs) {
-      for (Method m : {Method::st, Method::cp4adaptation, Method::lde}) {
+      for (Method m : kLrTableMethods) {
         if (std::find(c_.methods.begin(), c_.methods.end(), m) == c_.methods.end()) continue;
         Variant v = base;
         if (lr != c_.adapt.lr) v.lr = lr;  // the config's own rate is Table I's run
@@ -1129,7 +1129,7 @@ std::vector<Table> Runner::tables(std::map<int, RunResult>& res, json& intervals
     t.title = "learning-rate sensitivity on " + fd + " · " + fs_ + " (val AP@0.5, last epoch)";
     t.columns = {"Method"};
     for (double lr : c_.tables.lrs) t.columns.push_back(fmt::format("lr {:g}", lr));
-    for (Method m : {Method::st, Method::cp4adaptation, Method::lde}) {
+    for (Method m : kLrTableMethods) {
       if (std::find(c_.methods.begin(), c_.methods.end(), m) == c_.methods.end()) continue;
       std::vector<std::string> row{std::string(adapt::to_string(m))};
       for (double lr : c_.tables.lrs) {

@@ -94,6 +94,10 @@ struct ExperimentConfig {
   BootstrapSpec bootstrap;
 };
 
+/// The methods Table L varies (tables.lrs), in its row order.
+inline constexpr std::array<adapt::Method, 3> kLrTableMethods{adapt::Method::st, adapt::Method::cp4adaptation,
+                                                              adapt::Method::lde};
+
 /// Reads and validates an experiment file; ConfigError(file, key path, reason with line).
 ExperimentConfig load_experiment_config(const std::filesystem::path& file);
 /// The same from text; `source` names it in errors.
