@@ -327,6 +327,23 @@ double Distributed::average_gradients(const std::vector<torch::Tensor>& paramete
   return mean_loss;
 }
 
+void Distributed::all_reduce_sum(const torch::Tensor& t, const char* what) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const std::int64_t index = ++impl_->collectives;
+  try {
+    std::vector<at::Tensor> one{t};
+    c10d::AllreduceOptions ao;
+    ao.reduceOp = c10d::ReduceOp::SUM;
+    ao.timeout = impl_->timeout;
+    impl_->group->allreduce(one, ao)->wait(impl_->timeout);
+  } catch (const std::exception& e) {
+    collective_failed(options_, what, index, e);
+  }
+  ++bn_stats_.calls;
+  bn_stats_.bytes += t.numel() * static_cast<std::int64_t>(t.element_size());
+  bn_stats_.seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
 bool Distributed::any(bool flag) {
   const std::int64_t index = ++impl_->collectives;
   try {
@@ -388,6 +405,7 @@ Distributed::Distributed(const DistributedOptions& options) : options_(options) 
 Distributed::~Distributed() = default;
 void Distributed::broadcast(const std::vector<torch::Tensor>&) {}
 double Distributed::average_gradients(const std::vector<torch::Tensor>&, double loss) { return loss; }
+void Distributed::all_reduce_sum(const torch::Tensor&, const char*) {}
 bool Distributed::any(bool flag) { return flag; }
 void Distributed::check_same(std::int64_t, const std::string&) {}
 void Distributed::barrier() {}

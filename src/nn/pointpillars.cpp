@@ -6,6 +6,7 @@
 #include <cstring>
 
 #include "lde/core/error.hpp"
+#include "lde/nn/batchnorm.hpp"
 
 namespace lde::nn {
 
@@ -150,9 +151,13 @@ class SegmentMax : public torch::autograd::Function<SegmentMax> {
 torch::Tensor PFNLayerImpl::forward(const torch::Tensor& points, const torch::Tensor& point_pillar,
                                     std::int64_t num_pillars) {
   const std::int64_t c = linear->options.out_features();
-  if (points.size(0) == 0) return torch::zeros({num_pillars, c}, points.options());
+  // No points: zeros, without BN (which needs values to normalise) — except under SyncBN, where
+  // this rank's BN must still take part in the ranks' collectives (with a count of 0).
+  if (points.size(0) == 0 && !(batch_norm_synced() && is_training())) {
+    return torch::zeros({num_pillars, c}, points.options());
+  }
   // Only the real points go through Linear/BN/ReLU (no padded slots); contiguous N×C.
-  auto x = torch::relu(norm(linear(points)));
+  auto x = torch::relu(batch_norm(*norm, linear(points)));
   if (x.device() == torch::kCPU && x.scalar_type() == torch::kFloat32) {
     // Points come grouped by pillar: a max over contiguous segments, no scatter.
     if (const auto offsets = segment_offsets(point_pillar, num_pillars); offsets.defined()) {
@@ -239,7 +244,7 @@ namespace {
 /// One layer of a block or deblock that has no faster form here (BN, ReLU, or a Conv(Transpose)2d
 /// of another kind).
 torch::Tensor run_layer(torch::nn::Module& m, const torch::Tensor& x) {
-  if (auto* bn = m.as<torch::nn::BatchNorm2dImpl>()) return bn->forward(x);
+  if (auto* bn = m.as<torch::nn::BatchNorm2dImpl>()) return batch_norm(*bn, x);
   if (auto* relu = m.as<torch::nn::ReLUImpl>()) return relu->forward(x);
   if (auto* conv = m.as<torch::nn::Conv2dImpl>()) return conv->forward(x);
   if (auto* deconv = m.as<torch::nn::ConvTranspose2dImpl>()) return deconv->forward(x);

@@ -25,6 +25,7 @@
 #include "lde/core/error.hpp"
 #include "lde/core/log.hpp"
 #include "lde/core/progress.hpp"
+#include "lde/nn/batchnorm.hpp"
 #include "lde/nn/distributed.hpp"
 #include "lde/nn/pointpillars.hpp"
 #include "lde/nn/train.hpp"
@@ -218,6 +219,9 @@ TrainResult run_loop(const LoopSpec<Batch>& spec, torch::optim::Adam& optimizer,
   };
 
   join_ranks(o.distributed, parameters, state, o);
+  // SyncBN: the training forwards of this thread normalise over all ranks' batches.
+  std::optional<SyncBatchNormScope> sync_bn;
+  if (o.distributed && o.sync_batchnorm) sync_bn.emplace(*o.distributed);
   for (std::int64_t epoch = state.epoch; epoch < o.epochs; ++epoch) {
     if (o.on_epoch_begin) o.on_epoch_begin(EpochEvent{epoch, state.step, state.step_in_epoch, model});
     const std::string epoch_rng = rng_to_string(rng);

@@ -32,6 +32,7 @@
 #include <thread>
 
 #include "lde/core/error.hpp"
+#include "lde/nn/batchnorm.hpp"
 #include "lde/nn/checkpoint.hpp"
 #include "lde/nn/distributed.hpp"
 #include "lde/nn/tensor.hpp"
@@ -152,6 +153,7 @@ struct RankRun {
   int epochs = 2;
   std::int64_t max_steps = 0;
   bool resume = false;
+  bool sync_bn = true;     // TrainRunOptions::sync_batchnorm
   unsigned init_seed = 1;  // torch::manual_seed(init_seed + rank) before the rank's fresh model
   fs::path out;            // the checkpoint (rank 0 alone writes it)
   fs::path dump;           // rank r writes what it trained to dump_path(dump, r)
@@ -159,7 +161,8 @@ struct RankRun {
   [[nodiscard]] std::vector<std::string> args() const {
     return {"frames=" + std::to_string(frames), "batch_size=" + std::to_string(batch_size),
             "epochs=" + std::to_string(epochs), "max_steps=" + std::to_string(max_steps),
-            std::string("resume=") + (resume ? "1" : "0"), "init_seed=" + std::to_string(init_seed),
+            std::string("resume=") + (resume ? "1" : "0"), std::string("sync_bn=") + (sync_bn ? "1" : "0"),
+            "init_seed=" + std::to_string(init_seed),
             "out=" + out.string(), "dump=" + dump.string()};
   }
 };
@@ -209,6 +212,7 @@ int train_rank_main(int argc, char** argv) {
     run.epochs = std::stoi(kv.at("epochs"));
     run.max_steps = std::stoll(kv.at("max_steps"));
     run.resume = kv.at("resume") == "1";
+    run.sync_bn = kv.at("sync_bn") == "1";
     run.init_seed = static_cast<unsigned>(std::stoul(kv.at("init_seed")));
     run.out = kv.at("out");
     run.dump = kv.at("dump");
@@ -229,6 +233,7 @@ int train_rank_main(int argc, char** argv) {
     o.max_steps = run.max_steps;
     o.resume = run.resume;
     o.distributed = &group;
+    o.sync_batchnorm = run.sync_bn;
     // The model trained is this fresh one, or the checkpoint's when resuming: its tensors, taken
     // when the loop starts an epoch, are the ones the optimizer updates in place.
     std::vector<torch::Tensor> parameters, buffers;
@@ -469,7 +474,8 @@ TEST(Distributed, ARankThatLeavesOrHangsFailsTheOtherWithinTheTimeout) {
 }
 
 // The acceptance test: two ranks, K steps, bit-identical parameters on both, equal within
-// 1e-5 to one process that computes both ranks' half-batches and averages their gradients.
+// 1e-5 to one process that computes both ranks' half-batches and averages their gradients — with
+// BatchNorm local to each rank (--local-bn), which is what makes the half-batches separate.
 TEST(Distributed, TwoRanksMatchOneProcessAveragingTheHalfBatches) {
   if (!lde::nn::distributed_available()) GTEST_SKIP() << "built without c10d/Gloo (libgloo-dev)";
   OneThread one_thread;
@@ -485,6 +491,7 @@ TEST(Distributed, TwoRanksMatchOneProcessAveragingTheHalfBatches) {
   run.batch_size = 2;
   run.epochs = epochs;
   run.init_seed = 1;  // rank r's fresh weights from seed 1 + r: rank 0's must win
+  run.sync_bn = false;
   run.out = dir / "dist.pt";
   run.dump = dir / "dump";
   ASSERT_EQ(run_rank_processes(2, run), "");
@@ -550,6 +557,199 @@ TEST(Distributed, TwoRanksMatchOneProcessAveragingTheHalfBatches) {
   const auto ck = lde::nn::load_checkpoint(dir / "dist.pt", &config);
   EXPECT_TRUE(bit_identical(ck.model->parameters(), d0.parameters));
   EXPECT_TRUE(bit_identical(ck.model->buffers(), d0.buffers));
+  fs::remove_all(dir);
+}
+
+// SyncBN against one BatchNorm over the ranks' inputs concatenated: outputs, input and parameter
+// gradients, running statistics; BN1d with unequal row counts (one rank empty in the second case)
+// and BN2d in channels-last, as the PFN and the backbone run it.
+TEST(Distributed, SyncBatchNormIsOneBatchNormOverAllRanks) {
+  if (!lde::nn::distributed_available()) GTEST_SKIP() << "built without c10d/Gloo (libgloo-dev)";
+  OneThread one_thread;
+  torch::manual_seed(3);
+  struct Case {
+    std::string name;
+    std::vector<torch::Tensor> x;  // per rank
+  };
+  const int c = 4;
+  std::vector<Case> cases{
+      {"bn1d", {torch::randn({3, c}) * 2 + 5, torch::randn({5, c}) * 0.5 - 1}},
+      {"bn1d, rank 1 empty", {torch::randn({6, c}) + 3, torch::zeros({0, c})}},
+      {"bn2d channels-last",
+       {(torch::randn({1, c, 5, 6}) + 2).contiguous(torch::MemoryFormat::ChannelsLast),
+        (torch::randn({2, c, 5, 6}) * 3).contiguous(torch::MemoryFormat::ChannelsLast)}},
+  };
+  for (const auto& k : cases) {
+    SCOPED_TRACE(k.name);
+    const bool is2d = k.x[0].dim() == 4;
+    std::vector<torch::Tensor> w_out;  // the loss of rank r: Σ y_r · w_out[r]
+    for (const auto& x : k.x) w_out.push_back(torch::randn(x.sizes()));
+    auto make_bn = [&](auto& holder) {
+      holder->weight.data().copy_(torch::linspace(0.5, 2.0, c));
+      holder->bias.data().copy_(torch::linspace(-1.0, 1.0, c));
+      holder->running_mean.fill_(0.3);
+      holder->running_var.fill_(2.0);
+    };
+    struct Out {
+      torch::Tensor y, dx, dw, db, mean, var;
+    };
+    std::vector<Out> ranks(2);
+    run_ranks(2, 30, [&](int r, Distributed& group) {
+      const lde::nn::SyncBatchNormScope scope(group);
+      const auto x = k.x[static_cast<std::size_t>(r)].clone().requires_grad_(true);
+      torch::Tensor y, w, b, mean, var;
+      if (is2d) {
+        torch::nn::BatchNorm2d bn(torch::nn::BatchNorm2dOptions(c).eps(1e-3).momentum(0.1));
+        make_bn(bn);
+        y = lde::nn::batch_norm(*bn, x);
+        (y * w_out[static_cast<std::size_t>(r)]).sum().backward();
+        w = bn->weight.grad(), b = bn->bias.grad(), mean = bn->running_mean, var = bn->running_var;
+      } else {
+        torch::nn::BatchNorm1d bn(torch::nn::BatchNorm1dOptions(c).eps(1e-3).momentum(0.1));
+        make_bn(bn);
+        y = lde::nn::batch_norm(*bn, x);
+        (y * w_out[static_cast<std::size_t>(r)]).sum().backward();
+        w = bn->weight.grad(), b = bn->bias.grad(), mean = bn->running_mean, var = bn->running_var;
+      }
+      EXPECT_EQ(y.is_contiguous(torch::MemoryFormat::ChannelsLast), is2d);
+      ranks[static_cast<std::size_t>(r)] = {y.detach(), x.grad(), w, b, mean.clone(), var.clone()};
+    });
+    // The reference: LibTorch's own BatchNorm over both ranks' inputs, the sum of both losses.
+    const auto x = torch::cat({k.x[0], k.x[1]}).requires_grad_(true);
+    torch::Tensor y, dw, db, mean, var;
+    const auto loss_of = [&](const torch::Tensor& out) {
+      const auto n0 = k.x[0].size(0);
+      return (out.narrow(0, 0, n0) * w_out[0]).sum() + (out.narrow(0, n0, out.size(0) - n0) * w_out[1]).sum();
+    };
+    if (is2d) {
+      torch::nn::BatchNorm2d bn(torch::nn::BatchNorm2dOptions(c).eps(1e-3).momentum(0.1));
+      make_bn(bn);
+      y = bn->forward(x);
+      loss_of(y).backward();
+      dw = bn->weight.grad(), db = bn->bias.grad(), mean = bn->running_mean, var = bn->running_var;
+    } else {
+      torch::nn::BatchNorm1d bn(torch::nn::BatchNorm1dOptions(c).eps(1e-3).momentum(0.1));
+      make_bn(bn);
+      y = bn->forward(x);
+      loss_of(y).backward();
+      dw = bn->weight.grad(), db = bn->bias.grad(), mean = bn->running_mean, var = bn->running_var;
+    }
+    const auto n0 = k.x[0].size(0);
+    const auto yy = torch::cat({ranks[0].y, ranks[1].y});
+    const auto dx = torch::cat({ranks[0].dx, ranks[1].dx});
+    EXPECT_LT((yy - y).abs().max().item<double>(), 1e-5);
+    EXPECT_LT((dx - x.grad()).abs().max().item<double>(), 1e-5);
+    // Each rank keeps its own loss's weight and bias gradients: their sum is the whole loss's.
+    EXPECT_LT((ranks[0].dw + ranks[1].dw - dw).abs().max().item<double>(), 1e-5);
+    EXPECT_LT((ranks[0].db + ranks[1].db - db).abs().max().item<double>(), 1e-5);
+    for (const auto& rk : ranks) {
+      EXPECT_LT((rk.mean - mean).abs().max().item<double>(), 1e-6);
+      EXPECT_LT((rk.var - var).abs().max().item<double>(), 1e-5);
+    }
+    EXPECT_GT(n0, 0);
+  }
+}
+
+// The detector's gradient under SyncBN: two ranks (threads), two frames each, gradients averaged,
+// against one model computing the four frames as one batch — the same gradient, up to rounding.
+TEST(Distributed, SyncBatchNormGivesTheWholeBatchGradient) {
+  if (!lde::nn::distributed_available()) GTEST_SKIP() << "built without c10d/Gloo (libgloo-dev)";
+  OneThread one_thread;
+  const lde::nn::DetectorConfig config = tiny();
+  const auto grid = lde::nn::pillar_grid(kRange, config);
+  const auto anchors = lde::nn::make_anchors(grid, config);
+  const auto samples = frames(4);
+  std::vector<lde::nn::Pillars> pillars;
+  std::vector<lde::nn::AnchorTargets> targets;
+  for (const auto& f : samples) {
+    pillars.push_back(lde::nn::pillarize(f.cloud, grid, config.pillar));
+    targets.push_back(lde::nn::assign_targets(anchors, f.boxes, f.ignored, config));
+  }
+  auto gradients = [&](lde::nn::PointPillars& model, std::size_t first, std::size_t count) {
+    model->train();
+    model->zero_grad();
+    const auto out = model->forward(lde::nn::collate(std::span(pillars).subspan(first, count)));
+    const auto loss = lde::nn::detection_loss(out, lde::nn::stack_targets(std::span(targets).subspan(first, count)),
+                                              config.loss);
+    loss.total.backward();
+    return loss.total.item<double>();
+  };
+  std::vector<lde::nn::PointPillars> models;
+  for (int k = 0; k < 3; ++k) {
+    torch::manual_seed(5);
+    models.emplace_back(config);
+  }
+  const double whole_loss = gradients(models[2], 0, 4);
+  std::vector<double> mean_loss(2);
+  run_ranks(2, 30, [&](int r, Distributed& group) {
+    auto& model = models[static_cast<std::size_t>(r)];
+    double loss = 0;
+    {
+      const lde::nn::SyncBatchNormScope scope(group);
+      loss = gradients(model, 2 * static_cast<std::size_t>(r), 2);
+    }
+    mean_loss[static_cast<std::size_t>(r)] = group.average_gradients(model->parameters(), loss);
+    std::int64_t layers = 0;  // one all-reduce per BN layer in forward, one in backward
+    for (const auto& m : model->modules()) {
+      layers += m->as<torch::nn::BatchNorm1dImpl>() || m->as<torch::nn::BatchNorm2dImpl>() ? 1 : 0;
+    }
+    EXPECT_GT(layers, 5);
+    EXPECT_EQ(group.batchnorm_stats().calls, 2 * layers);
+  });
+  EXPECT_NEAR(mean_loss[0], whole_loss, 1e-5);
+  EXPECT_EQ(mean_loss[0], mean_loss[1]);
+  const auto p0 = models[0]->named_parameters(), p1 = models[1]->named_parameters();
+  const auto ref = models[2]->named_parameters();
+  for (const auto& kv : ref) {
+    SCOPED_TRACE(kv.key());
+    const auto& g = kv.value().grad();
+    ASSERT_TRUE(g.defined());
+    EXPECT_TRUE(torch::equal(p0[kv.key()].grad(), p1[kv.key()].grad()));
+    const double scale = std::max(1e-6, g.abs().max().item<double>());
+    EXPECT_LT((p0[kv.key()].grad() - g).abs().max().item<double>() / scale, 2e-5);  // 6e-6 seen
+  }
+}
+
+// SyncBN (the default): two ranks × batch 2 end where one process with batch 4 ends — the same
+// frames per step (DistributedSampler's interleaved shards of the one seeded order), the same
+// normalisation, the same per-frame loss.
+TEST(Distributed, TwoRanksWithSyncBatchNormMatchOneProcessWithTheWholeBatch) {
+  if (!lde::nn::distributed_available()) GTEST_SKIP() << "built without c10d/Gloo (libgloo-dev)";
+  OneThread one_thread;
+  const int n = 8, epochs = 2;  // 4 frames a step: 2 steps per epoch, no padding
+  const fs::path dir = temp_dir("syncbn");
+  RankRun run;
+  run.frames = n;
+  run.batch_size = 2;
+  run.epochs = epochs;
+  run.init_seed = 1;
+  run.out = dir / "dist.pt";
+  run.dump = dir / "dump";
+  ASSERT_EQ(run_rank_processes(2, run), "");
+  const RankDump d0 = load_dump(run.dump, 0), d1 = load_dump(run.dump, 1);
+  ASSERT_EQ(d0.step, 2 * epochs);
+  EXPECT_TRUE(bit_identical(d0.parameters, d1.parameters)) << "the ranks' parameters differ";
+  EXPECT_TRUE(bit_identical(d0.buffers, d1.buffers)) << "the ranks' BatchNorm statistics differ";
+
+  lde::nn::DetectorConfig config = tiny();
+  config.train.batch_size = 4;
+  torch::manual_seed(1);  // rank 0's initial weights
+  lde::nn::PointPillars model(config);
+  lde::nn::TrainRunOptions o;
+  o.epochs = epochs;
+  o.out = dir / "one.pt";
+  o.range = kRange;
+  o.show_progress = false;
+  const lde::nn::TrainResult one = lde::nn::train_detector(lde::nn::VectorSamples(frames(n)), config, o, model);
+  ASSERT_EQ(one.losses.size(), d0.losses.size());
+  for (std::size_t i = 0; i < one.losses.size(); ++i) EXPECT_NEAR(d0.losses[i], one.losses[i], 1e-5);
+  // SyncBN sums in another order than LibTorch's BatchNorm: the gradients agree to ~6e-6 of their
+  // scale (the test above), and Adam, which divides each gradient by its own running magnitude,
+  // turns that into up to ~5e-5 (of lr 2e-3 per step) in a few weights with tiny gradients after
+  // 4 steps. A wrong normalisation moves every weight by ~lr per step, and the losses with it.
+  const auto ck = lde::nn::load_checkpoint(o.out, &config);
+  EXPECT_LT(max_abs_diff(d0.parameters, ck.model->parameters()), 2e-4);
+  EXPECT_LT(max_abs_diff(d0.buffers, ck.model->buffers()), 1e-5);
   fs::remove_all(dir);
 }
 

@@ -43,6 +43,7 @@ struct Args : DataArgs {
   std::string dist_url;
   std::optional<int> world_size, rank;
   double dist_timeout_s = nn::DistributedOptions{}.timeout_s;
+  bool local_bn = false;
 };
 
 /// The options every trainer has; `what` names the checkpoint in the help ("Checkpoint", ...).
@@ -89,6 +90,9 @@ inline void add_options(CLI::App& app, Args& a, const std::string& data_help, co
                  "Data parallel: seconds the rendezvous and every collective wait for the other ranks")
       ->capture_default_str()
       ->check(CLI::PositiveNumber);
+  app.add_flag("--local-bn", a.local_bn,
+               "Data parallel: BatchNorm statistics of each rank's own batch (default: of all ranks' "
+               "batches together, SyncBN, as one process with the whole batch)");
 }
 
 /// --threads, where 0 shares the hardware threads out among the ranks on this machine
@@ -146,6 +150,7 @@ inline nn::TrainRunOptions run_options(const Args& a, const torch::Device& devic
   run.max_steps = a.max_steps;
   run.max_seconds = a.max_minutes * 60.0;
   if (a.resume) run.resume_lr = a.lr;
+  run.sync_batchnorm = !a.local_bn;
   return run;
 }
 
@@ -179,9 +184,14 @@ int run(const Args& a, const nn::DetectorConfig& config, nn::TrainRunOptions run
   if (dist) {
     const auto& st = dist->gradient_stats();
     if (st.calls > 0) {
-      lde::log().info("data parallel, {} ranks: gradient all-reduce {:.2f} ms and {:.2f} MB per step",
-                 dist->world_size(), 1e3 * st.seconds / static_cast<double>(st.calls),
-                 static_cast<double>(st.bytes) / static_cast<double>(st.calls) / 1e6);
+      const auto steps = static_cast<double>(st.calls);
+      const auto& bn = dist->batchnorm_stats();
+      lde::log().info("data parallel, {} ranks: gradient all-reduce {:.2f} ms and {:.2f} MB per step; "
+                      "BatchNorm {} ({} all-reduces, {:.2f} ms and {:.1f} kB per step)",
+                      dist->world_size(), 1e3 * st.seconds / steps,
+                      static_cast<double>(st.bytes) / steps / 1e6,
+                      run.sync_batchnorm ? "synchronised" : "local", bn.calls / st.calls,
+                      1e3 * bn.seconds / steps, static_cast<double>(bn.bytes) / steps / 1e3);
     }
   }
   if (!main_rank) return result.interrupted && g_stop.load() ? 130 : 0;

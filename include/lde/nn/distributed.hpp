@@ -6,8 +6,11 @@
 // The c10d and Gloo headers stay in distributed.cpp: a build without libgloo-dev still compiles
 // this header, and constructing a Distributed then throws a UsageError that says so.
 //
-// BatchNorm statistics stay local to each rank (the batch statistics of its own half-batch; the
-// running statistics that a checkpoint keeps are rank 0's). docs/distributed.md has the details.
+// BatchNorm: by default the trainers normalise by the statistics of all ranks' batches together
+// (SyncBN, lde/nn/batchnorm.hpp: two small all-reduces per BN layer and step), so a run of N ranks
+// computes what one process with the whole batch computes; TrainRunOptions::sync_batchnorm = false
+// keeps them local to each rank (the running statistics a checkpoint keeps are then rank 0's).
+// docs/distributed.md has the details.
 
 #include <chrono>
 #include <cstdint>
@@ -56,7 +59,7 @@ void parse_dist_url(const std::string& url, DistributedOptions& options);
 
 /// What the gradient all-reduce has cost so far (for benchmarks and the closing log line).
 struct CollectiveStats {
-  std::int64_t calls = 0;  // average_gradients calls (= steps)
+  std::int64_t calls = 0;  // collectives (average_gradients: one per step)
   std::int64_t bytes = 0;  // payload all-reduced by this rank, summed over the calls
   double seconds = 0;      // wall time in average_gradients (flatten, all-reduce, copy back)
 };
@@ -94,13 +97,21 @@ class Distributed {
 
   void barrier();
 
+  /// Replaces `t` (a contiguous CPU or device tensor, the same shape on every rank) by its sum over
+  /// the ranks, in place; `what` names the collective in the error when another rank fails.
+  /// Counted in batchnorm_stats() (SyncBN is its user).
+  void all_reduce_sum(const torch::Tensor& t, const char* what);
+
   [[nodiscard]] const CollectiveStats& gradient_stats() const { return stats_; }
+  /// SyncBN's all-reduces (forward statistics and backward gradient sums), all layers together.
+  [[nodiscard]] const CollectiveStats& batchnorm_stats() const { return bn_stats_; }
 
  private:
   struct Impl;
   DistributedOptions options_;
   std::unique_ptr<Impl> impl_;
   CollectiveStats stats_;
+  CollectiveStats bn_stats_;
 };
 
 }  // namespace lde::nn

@@ -112,6 +112,10 @@ struct TrainRunOptions {
   /// averaged over the ranks after backward, parameters from rank 0 at the start, checkpoints by
   /// rank 0 only. Null: one process.
   Distributed* distributed = nullptr;
+  /// With `distributed`: BatchNorm normalises by all ranks' batches together (SyncBN,
+  /// lde/nn/batchnorm.hpp), so N ranks × batch b compute what one process with batch N·b computes.
+  /// False: by each rank's own batch (DDP's default; poor with one or two frames per rank).
+  bool sync_batchnorm = true;
   /// Called before each epoch's sample order is drawn (also for the epoch a resumed run continues),
   /// on the training thread with no batch being prepared: the place to change what `samples`
   /// yields (a curriculum's label selection, regenerated pseudo labels).
