@@ -6,6 +6,7 @@
 #
 #   scripts/fuzz.sh [--seconds S] [--runs N] [--parallel] [--minimize] [--seeds] [HARNESS...]
 #     --seconds S   per harness (default 600); --runs N stops a harness after N executions instead
+#                   (LDE_FUZZ_NICE: the harnesses' nice level, default 19 = idle CPU only)
 #     --parallel    run the harnesses at the same time (all at nice 19: they share the idle CPU)
 #     --no-build    use the harnesses already in build-fuzz/ (e.g. while another build runs there)
 #     --seeds       regenerate fuzz/corpus/* seeds from tests/data (fuzz_make_seeds) first
@@ -25,7 +26,7 @@ while (($#)); do
     --parallel) parallel=1; shift ;;
     --no-build) build_it=0; shift ;;
     --seeds) seeds=1; shift ;;
-    -h|--help) sed -n '2,16p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,17p' "$0"; exit 0 ;;
     *) harnesses+=("$1"); shift ;;
   esac
 done
@@ -70,7 +71,7 @@ run_one() {
   # -fork is not used: one process at nice 19 is what this machine can spare. libFuzzer's timeout
   # is wall time, and at nice 19 on a busy machine an input can wait that long for a CPU: 60 s
   # (LDE_FUZZ_TIMEOUT); a reported timeout is rerun alone before it counts as a hang.
-  nice -n 19 "$build/fuzz/fuzz_$h" "${dict[@]}" -max_total_time="$seconds" -runs="$runs" \
+  nice -n "${LDE_FUZZ_NICE:-19}" "$build/fuzz/fuzz_$h" "${dict[@]}" -max_total_time="$seconds" -runs="$runs" \
     -timeout="${LDE_FUZZ_TIMEOUT:-60}" -rss_limit_mb=2048 -malloc_limit_mb=1024 -max_len=65536 -print_final_stats=1 \
     -artifact_prefix="$art/" "${inputs[@]}" >"$camp/$h.log" 2>&1 || true
   execs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$camp/$h.log" | grep -o '[0-9]*$' || echo '?')

@@ -105,6 +105,10 @@ torch::Tensor training_keep_mask(const AgentMaps& maps, const CpTrainOptions& o,
 
 CooperativeModel initial_cp_model(const std::string& init, const DetectorConfig& config,
                                   const FusionOptions& fusion) {
+  // Fresh weights (all of them, or the fusion's) from the profile's seed, as train_cp draws a fresh
+  // model's: LibTorch's default generator starts from a random seed in every process, so without
+  // this two runs of the same command started from different fusion weights.
+  torch::manual_seed(config.train.seed);
   if (init.empty()) return CooperativeModel(config, fusion);
   const std::string kind = checkpoint_kind(init);
   if (kind == "lde-cp") return load_cp_checkpoint(init, &config).model;

@@ -4,9 +4,6 @@
 # checkpoint must hold exactly the tensors of an uninterrupted run (model and Adam state), and a
 # checkpoint left by a kill must be loadable (the resume loads it; a torn file would be exit 3).
 # Tiny profile, one thread, seeded, a checkpoint after every step so kills land between them.
-# train-cp is not yet reproducible run to run (two uninterrupted runs differ in the low bits: see
-# docs/reliability.md), so for it the test checks that every killed run resumes and completes with a
-# checkpoint of the reference's shape; set LDE_CRASH_CP_EXACT=1 to demand identical tensors too.
 # Prints one table row per kill. Usage: nn_crash_train.sh LDE_BINARY TESTS_DATA_DIR [KILLS]
 set -u
 LDE="$1"
@@ -35,8 +32,8 @@ PY
 }
 
 common=(--data "$T/data" --profile "$T/tiny1.yaml" --epochs 2 --batch-size 1 --threads 1)
-run_kills() {  # run_kills NAME EXACT ARGS...: reference run, then $kills killed-and-resumed runs
-  local name=$1 exact=$2; shift 2
+run_kills() {  # run_kills NAME ARGS...: reference run, then $kills killed-and-resumed runs
+  local name=$1; shift
   local t0 dur i at pid found how result
   t0=$(now_ms)
   "$LDE" "$@" --out "$T/$name-ref.pt" >"$T/log" 2>&1 || { echo "FAIL $name reference"; cat "$T/log"; fail=1; return; }
@@ -71,9 +68,6 @@ run_kills() {  # run_kills NAME EXACT ARGS...: reference run, then $kills killed
     tensors "$T/run.pt" >"$T/run.sum" 2>/dev/null
     if [[ $rc -eq 0 ]] && cmp -s "$T/run.sum" "$T/$name-ref.sum"; then
       result=identical
-    elif [[ $rc -eq 0 && $exact -eq 0 ]] && [[ $(wc -l <"$T/run.sum") -eq $(wc -l <"$T/$name-ref.sum") ]] \
-         && grep -q "after epoch 2" "$T/log"; then
-      result="completed (not compared)"
     else
       result="DIFFERENT (exit $rc)"; fail=1; sed 's/^/    /' "$T/log"
     fi
@@ -81,12 +75,12 @@ run_kills() {  # run_kills NAME EXACT ARGS...: reference run, then $kills killed
   done
 }
 
-run_kills train 1 train "${common[@]}"
+run_kills train train "${common[@]}"
 # train-cp starts from the single-agent model trained above.
-run_kills train-cp "${LDE_CRASH_CP_EXACT:-0}" train-cp "${common[@]}" --init "$T/train-ref.pt"
+run_kills train-cp train-cp "${common[@]}" --init "$T/train-ref.pt"
 # lde adapt from that detector (its config checkpoints every step): self-training, whose labels are
 # regenerated during the run (OUT.st.json), and LDE on the CP model above (its labels made first).
 adapt_common=(--model "$T/train-ref.pt" --data "$T/data" --epochs 3 --batch-size 1 --threads 1 --lr 1e-4 --no-val)
-run_kills adapt-st 1 adapt --method st "${adapt_common[@]}"
-run_kills adapt-lde 1 adapt --method lde --cp-model "$T/train-cp-ref.pt" "${adapt_common[@]}"
+run_kills adapt-st adapt --method st "${adapt_common[@]}"
+run_kills adapt-lde adapt --method lde --cp-model "$T/train-cp-ref.pt" "${adapt_common[@]}"
 exit $fail

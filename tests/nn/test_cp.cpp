@@ -302,6 +302,16 @@ TEST(CpModel, CheckpointRoundTripAndWrongKinds) {
   EXPECT_THROW((void)nn::load_cp_checkpoint(single_path), DataError);
   auto init = nn::initial_cp_model(single_path.string(), tiny(), nn::FusionOptions{});
   EXPECT_EQ(max_diff(init->detector->dense_head->conv_cls->weight, single->dense_head->conv_cls->weight), 0.0f);
+  // Its fresh fusion comes from the profile's seed, whatever LibTorch's generator held before (it
+  // starts from a random seed in every process: two train-cp runs once began from other weights).
+  torch::manual_seed(11);
+  const auto init_a = nn::initial_cp_model(single_path.string(), tiny(), active_fusion());
+  torch::manual_seed(12);
+  (void)torch::rand({7});
+  const auto init_b = nn::initial_cp_model(single_path.string(), tiny(), active_fusion());
+  const auto pa = init_a->fusion->parameters(), pb = init_b->fusion->parameters();
+  ASSERT_FALSE(pa.empty());
+  for (std::size_t i = 0; i < pa.size(); ++i) EXPECT_TRUE(torch::equal(pa[i], pb[i])) << "fusion parameter " << i;
   // Corrupt / truncated files.
   const auto bad = temp_path("bad.ckpt");
   {

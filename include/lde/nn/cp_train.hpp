@@ -69,6 +69,7 @@ torch::Tensor training_keep_mask(const AgentMaps& maps, const CpTrainOptions& op
 
 /// The CP model to start from: `init` a CP checkpoint (kind lde-cp) or a single-agent checkpoint
 /// (lde-pointpillars: its encoder and decoder, a fresh fusion); empty = a fresh model of `config`.
+/// Fresh weights are drawn from config.train.seed (reseeds LibTorch's default generator).
 /// Throws DataError when the checkpoint's architecture differs from `config`.
 CooperativeModel initial_cp_model(const std::string& init, const DetectorConfig& config,
                                   const FusionOptions& fusion);
