@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Data-parallel training on this machine (docs/distributed.md): steps/s and frames/s of `lde train`
-# for 1 rank x T threads against R ranks x T/R threads at the same total batch and steps, and the
-# gradient all-reduce time and bytes per step. Usage:
+# for 1 rank x T threads against R ranks x T/R threads at the same total batch and steps, with
+# SyncBN (the default) and with --local-bn, and the all-reduce time and bytes per step (gradients;
+# SyncBN's statistics and gradient sums). Usage:
 #   bench/dist_train.sh LDE [PROFILE=quick] [STEPS=20] [TOTAL_BATCH=2] [THREADS=2]
 # Simulates a small `source` dataset into a scratch directory first (not timed).
 set -euo pipefail
@@ -34,11 +35,17 @@ s1=$(seconds "$T/one.out")
 "$lde" launch --nproc "$ranks" --master-port 0 -- lde train "${common[@]}" --batch-size $((batch / ranks)) \
   --threads $((threads / ranks)) --out "$T/two.pt" >"$T/two.out" 2>"$T/two.err"
 s2=$(seconds "$T/two.out")
-ar=$(grep -oE "gradient all-reduce [0-9.]+ ms and [0-9.]+ MB per step" "$T/two.err" | tail -n 1)
+ar=$(grep -oE "gradient all-reduce [0-9.]+ ms and [0-9.]+ MB per step; BatchNorm .*" "$T/two.err" | tail -n 1)
+"$lde" launch --nproc "$ranks" --master-port 0 -- lde train "${common[@]}" --batch-size $((batch / ranks)) \
+  --threads $((threads / ranks)) --local-bn --out "$T/local.pt" >"$T/local.out" 2>"$T/local.err"
+s3=$(seconds "$T/local.out")
+ar3=$(grep -oE "gradient all-reduce [0-9.]+ ms and [0-9.]+ MB per step" "$T/local.err" | tail -n 1)
 
-awk -v s1="$s1" -v s2="$s2" -v n="$steps" -v b="$batch" -v t="$threads" -v r="$ranks" -v ar="$ar" 'BEGIN {
+awk -v s1="$s1" -v s2="$s2" -v s3="$s3" -v ar3="$ar3" -v n="$steps" -v b="$batch" -v t="$threads" -v r="$ranks" -v ar="$ar" 'BEGIN {
   printf "1 rank  x %d threads, batch %d:          %6.1f s  %.3f steps/s  %.2f frames/s\n", t, b, s1, n / s1, n * b / s1;
-  printf "%d ranks x %d thread(s), batch %d per rank: %6.1f s  %.3f steps/s  %.2f frames/s\n", r, t / r, b / r, s2, n / s2, n * b / s2;
-  printf "%s (rank 0)\n", ar;
+  printf "%d ranks x %d thread(s), batch %d per rank, SyncBN:   %6.1f s  %.3f steps/s  %.2f frames/s\n", r, t / r, b / r, s2, n / s2, n * b / s2;
+  printf "  %s (rank 0)\n", ar;
+  printf "%d ranks x %d thread(s), batch %d per rank, local BN: %6.1f s  %.3f steps/s  %.2f frames/s\n", r, t / r, b / r, s3, n / s3, n * b / s3;
+  printf "  %s (rank 0)\n", ar3;
 }'
 echo "load average after: $(cut -d' ' -f1-3 /proc/loadavg)"

@@ -127,6 +127,11 @@ struct Distributed::Impl {
   c10::intrusive_ptr<c10d::ProcessGroupGloo> group;
   std::chrono::milliseconds timeout{0};
   std::int64_t collectives = 0;  // for messages: which collective failed
+
+  /// `t` all-reduced in place with `op` within the timeout; a failure throws the error naming
+  /// `what` (collective_failed).
+  void all_reduce(const at::Tensor& t, c10d::ReduceOp op, const DistributedOptions& o,
+                  const std::string& what);
 };
 
 namespace {
@@ -143,6 +148,20 @@ namespace {
 }
 
 }  // namespace
+
+void Distributed::Impl::all_reduce(const at::Tensor& t, c10d::ReduceOp op, const DistributedOptions& o,
+                                   const std::string& what) {
+  const std::int64_t index = ++collectives;
+  try {
+    std::vector<at::Tensor> one{t};
+    c10d::AllreduceOptions ao;
+    ao.reduceOp = op;
+    ao.timeout = timeout;
+    group->allreduce(one, ao)->wait(timeout);
+  } catch (const std::exception& e) {
+    collective_failed(o, what, index, e);
+  }
+}
 
 Distributed::Distributed(const DistributedOptions& options) : options_(options), impl_(std::make_unique<Impl>()) {
   validate(options_);
@@ -329,47 +348,21 @@ double Distributed::average_gradients(const std::vector<torch::Tensor>& paramete
 
 void Distributed::all_reduce_sum(const torch::Tensor& t, const char* what) {
   const auto t0 = std::chrono::steady_clock::now();
-  const std::int64_t index = ++impl_->collectives;
-  try {
-    std::vector<at::Tensor> one{t};
-    c10d::AllreduceOptions ao;
-    ao.reduceOp = c10d::ReduceOp::SUM;
-    ao.timeout = impl_->timeout;
-    impl_->group->allreduce(one, ao)->wait(impl_->timeout);
-  } catch (const std::exception& e) {
-    collective_failed(options_, what, index, e);
-  }
+  impl_->all_reduce(t, c10d::ReduceOp::SUM, options_, what);
   ++bn_stats_.calls;
   bn_stats_.bytes += t.numel() * static_cast<std::int64_t>(t.element_size());
   bn_stats_.seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
 bool Distributed::any(bool flag) {
-  const std::int64_t index = ++impl_->collectives;
-  try {
-    std::vector<at::Tensor> one{torch::full({1}, flag ? 1.0f : 0.0f)};
-    c10d::AllreduceOptions ao;
-    ao.reduceOp = c10d::ReduceOp::MAX;
-    ao.timeout = impl_->timeout;
-    impl_->group->allreduce(one, ao)->wait(impl_->timeout);
-    return one[0].item<float>() > 0.5f;
-  } catch (const std::exception& e) {
-    collective_failed(options_, "agreeing on the stop condition", index, e);
-  }
+  const at::Tensor t = torch::full({1}, flag ? 1.0f : 0.0f);
+  impl_->all_reduce(t, c10d::ReduceOp::MAX, options_, "agreeing on the stop condition");
+  return t[0].item<float>() > 0.5f;
 }
 
 void Distributed::check_same(std::int64_t value, const std::string& what) {
-  const std::int64_t index = ++impl_->collectives;
-  at::Tensor t = torch::tensor({value, -value}, torch::kInt64);
-  try {
-    std::vector<at::Tensor> one{t};
-    c10d::AllreduceOptions ao;
-    ao.reduceOp = c10d::ReduceOp::MAX;
-    ao.timeout = impl_->timeout;
-    impl_->group->allreduce(one, ao)->wait(impl_->timeout);
-  } catch (const std::exception& e) {
-    collective_failed(options_, "checking " + what, index, e);
-  }
+  const at::Tensor t = torch::tensor({value, -value}, torch::kInt64);
+  impl_->all_reduce(t, c10d::ReduceOp::MAX, options_, "checking " + what);
   const std::int64_t hi = t[0].item<std::int64_t>(), lo = -t[1].item<std::int64_t>();
   if (hi != lo) {
     throw Error(fmt::format("distributed: the ranks disagree on {} (rank {} has {}, the others range "
