@@ -293,28 +293,27 @@ EpochRecord epoch_from_json(const nlohmann::json& j) {
 }
 
 /// AdaBN (Li et al. 2016): BN statistics as the exact average over the adaptation frames, in train
-/// mode without gradients, batches of the profile's size.
+/// mode without gradients, batches of the profile's size; the model is left in eval mode.
 void recompute_batchnorm(nn::PointPillars& model, const std::vector<CachedFrame>& frames,
                          const core::BevRange& range, int batch_size, const torch::Device& device,
                          bool show_progress) {
-  const int reset = nn::reset_batchnorm_to_cumulative(*model);
-  log().info("adabn: {} BatchNorm layers reset; averaging their statistics over {} frames", reset, frames.size());
   const auto& config = model->config();
   const nn::BevGrid grid = nn::pillar_grid(range, config);
-  torch::NoGradGuard no_grad;
   model->to(device);
-  model->train();
   Progress progress("adabn", frames.size(),
                     ProgressOptions{show_progress ? ProgressOptions::Mode::automatic : ProgressOptions::Mode::silent});
-  for (std::size_t b = 0; b < frames.size(); b += static_cast<std::size_t>(batch_size)) {
-    std::vector<nn::Pillars> pillars;
-    for (std::size_t i = b; i < std::min(frames.size(), b + batch_size); ++i) {
-      pillars.push_back(nn::pillarize(frames[i].cloud, grid, config.pillar));
+  const int layers = nn::recompute_batchnorm(*model, [&] {
+    for (std::size_t b = 0; b < frames.size(); b += static_cast<std::size_t>(batch_size)) {
+      std::vector<nn::Pillars> pillars;
+      for (std::size_t i = b; i < std::min(frames.size(), b + batch_size); ++i) {
+        pillars.push_back(nn::pillarize(frames[i].cloud, grid, config.pillar));
+      }
+      (void)model->forward(nn::collate(pillars).to(device));
+      progress.advance(pillars.size());
     }
-    (void)model->forward(nn::collate(pillars).to(device));
-    progress.advance(pillars.size());
-  }
+  });
   progress.finish();
+  log().info("adabn: the statistics of {} BatchNorm layers averaged over {} frames", layers, frames.size());
   model->eval();
 }
 

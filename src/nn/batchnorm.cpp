@@ -24,6 +24,24 @@ int reset_batchnorm_to_cumulative(torch::nn::Module& module) {
   return n;
 }
 
+int recompute_batchnorm(torch::nn::Module& module, const std::function<void()>& forward_all) {
+  std::vector<std::pair<torch::nn::BatchNormOptions*, c10::optional<double>>> momenta;
+  for (auto& m : module.modules(/*include_self=*/true)) {
+    if (auto* bn1 = m->as<torch::nn::BatchNorm1dImpl>()) momenta.emplace_back(&bn1->options, bn1->options.momentum());
+    if (auto* bn2 = m->as<torch::nn::BatchNorm2dImpl>()) momenta.emplace_back(&bn2->options, bn2->options.momentum());
+  }
+  const bool was_training = module.is_training();
+  const int n = reset_batchnorm_to_cumulative(module);
+  module.train();
+  {
+    torch::NoGradGuard no_grad;
+    forward_all();
+  }
+  for (auto& [options, momentum] : momenta) options->momentum(momentum);
+  module.train(was_training);
+  return n;
+}
+
 namespace {
 
 // The group of the innermost SyncBatchNormScope on this thread (the training thread; the loader

@@ -2,11 +2,13 @@
 
 #include <chrono>
 #include <cmath>
+#include <numeric>
 #include <optional>
 
 #include "lde/core/error.hpp"
 #include "lde/core/log.hpp"
 #include "lde/core/progress.hpp"
+#include "lde/nn/batchnorm.hpp"
 #include "train_loop.hpp"
 
 namespace lde::nn {
@@ -161,8 +163,39 @@ TrainResult train_detector(const SampleSource& samples, const DetectorConfig& co
     pillars_dropped = points_dropped = 0;
     return note;
   };
-  return detail::run_loop(spec, optimizer, model->parameters(), tc, o, state, rng, t_start,
-                          model.ptr().get());
+  TrainResult result = detail::run_loop(spec, optimizer, model->parameters(), tc, o, state, rng,
+                                        t_start, model.ptr().get());
+  // At the planned end (the epochs, or --max-steps); a time box or Ctrl-C is meant to be resumed,
+  // and a resumed run must continue from the running averages the uninterrupted run would have.
+  const bool ended = result.stop == StopReason::completed || result.stop == StopReason::max_steps;
+  if (o.precise_bn_samples > 0 && ended) {
+    // The first samples in dataset order, each rank its DistributedSampler shard of them (the same
+    // number of batches on every rank), normalised over all ranks under SyncBN.
+    const std::size_t m = std::min(n, o.precise_bn_samples);
+    std::vector<std::size_t> positions(m);
+    std::iota(positions.begin(), positions.end(), std::size_t{0});
+    if (o.distributed) positions = shard_positions(m, o.distributed->rank(), o.distributed->world_size());
+    std::optional<SyncBatchNormScope> sync_bn;
+    if (o.distributed && o.sync_batchnorm) sync_bn.emplace(*o.distributed);
+    Progress progress("precise BN", positions.size(),
+                      ProgressOptions{o.show_progress ? ProgressOptions::Mode::automatic
+                                                      : ProgressOptions::Mode::silent});
+    const int layers = recompute_batchnorm(*model, [&] {
+      for (std::size_t b = 0; b < positions.size(); b += bs) {
+        std::vector<Pillars> pillars;
+        for (std::size_t k = b; k < std::min(positions.size(), b + bs); ++k) {
+          pillars.push_back(pillarize(samples.sample(positions[k]).cloud, grid, config.pillar));
+        }
+        (void)model->forward(collate(pillars).to(o.device));
+        progress.advance(pillars.size());
+      }
+    });
+    progress.finish();
+    log().info("precise BN: the statistics of {} BatchNorm layers recomputed over {} training samples",
+               layers, m);
+    if (!o.distributed || o.distributed->is_main()) save_checkpoint(o.out, model, &optimizer, &result.state);
+  }
+  return result;
 }
 
 }  // namespace lde::nn

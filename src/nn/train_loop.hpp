@@ -219,6 +219,15 @@ TrainResult run_loop(const LoopSpec<Batch>& spec, torch::optim::Adam& optimizer,
   };
 
   join_ranks(o.distributed, parameters, state, o);
+  if (o.max_steps > 0 && state.step >= o.max_steps) {
+    // --resume of a run that already reached --max-steps: not one step more.
+    progress.finish();
+    result.interrupted = state.epoch < o.epochs;
+    result.stop = result.interrupted ? StopReason::max_steps : StopReason::completed;
+    result.state = state;
+    result.seconds = elapsed();
+    return result;
+  }
   // SyncBN: the training forwards of this thread normalise over all ranks' batches.
   std::optional<SyncBatchNormScope> sync_bn;
   if (o.distributed && o.sync_batchnorm) sync_bn.emplace(*o.distributed);

@@ -314,6 +314,52 @@ TEST(Training, ResumedRunEndsBitIdenticalToAnUninterruptedOne) {
   fs::remove_all(dir);
 }
 
+TEST(Training, PreciseBatchNormRecomputesTheStatisticsAfterTheLastEpoch) {
+  // --precise-bn: the same weights as a run without it, and BatchNorm statistics that are the exact
+  // average over the first N samples (unaugmented, in batches of the training size), not the
+  // running averages; each layer's momentum is restored afterwards.
+  lde::nn::set_torch_threads(1);
+  auto c = tiny();
+  c.train.batch_size = 2;
+  c.train.seed = 7;
+  const auto data = frames(5, 120, 3);
+  const lde::nn::VectorSamples samples(data);
+  const fs::path dir = temp_dir("precise_bn");
+  (void)lde::nn::train_detector(samples, c, run_options(dir / "plain.pt", 2));
+  auto o = run_options(dir / "precise.pt", 2);
+  o.precise_bn_samples = 4;
+  (void)lde::nn::train_detector(samples, c, o);
+  const auto plain = lde::nn::load_checkpoint(dir / "plain.pt", &c);
+  const auto precise = lde::nn::load_checkpoint(dir / "precise.pt", &c);
+  EXPECT_TRUE(bit_identical(plain.model->named_parameters(), precise.model->named_parameters()));
+  EXPECT_FALSE(bit_identical(plain.model->named_buffers(), precise.model->named_buffers()));
+  // The reference: the plain model's statistics recomputed by hand over samples 0..3.
+  auto ref = plain.model;
+  const auto grid = lde::nn::pillar_grid(kRange, c);
+  const int layers = lde::nn::recompute_batchnorm(*ref, [&] {
+    for (std::size_t b = 0; b < 4; b += 2) {
+      std::vector<lde::nn::Pillars> pillars;
+      for (std::size_t i = b; i < b + 2; ++i) pillars.push_back(lde::nn::pillarize(samples.sample(i).cloud, grid, c.pillar));
+      (void)ref->forward(lde::nn::collate(pillars));
+    }
+  });
+  EXPECT_GT(layers, 5);
+  EXPECT_FALSE(ref->is_training());  // the mode it had (a loaded checkpoint is in eval mode)
+  for (const auto& m : ref->modules()) {
+    if (const auto* bn = m->as<torch::nn::BatchNorm2dImpl>()) {
+      ASSERT_TRUE(bn->options.momentum().has_value());
+      EXPECT_DOUBLE_EQ(*bn->options.momentum(), 0.01);
+    }
+  }
+  const auto got = precise.model->named_buffers(), want = ref->named_buffers();
+  for (const auto& kv : want) {
+    if (kv.key().find("num_batches_tracked") != std::string::npos) continue;
+    EXPECT_TRUE(torch::allclose(got[kv.key()], kv.value(), 1e-6, 1e-7)) << kv.key();
+  }
+  lde::nn::set_torch_threads(0);
+  fs::remove_all(dir);
+}
+
 TEST(Training, ResumeKeepsTheStoredLearningRateUnlessOneIsGiven) {
   // LibTorch's Adam archive keeps the moments, not the rate: the TrainState does. A resumed run
   // keeps its rate (not the profile's); TrainRunOptions::resume_lr (--resume --lr) replaces it.

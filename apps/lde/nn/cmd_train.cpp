@@ -16,7 +16,14 @@ lde::cli::Register reg{
                      "Ground truth: objects with at least K points in the learner's scan")
           ->capture_default_str()
           ->check(CLI::NonNegativeNumber);
-      return [a] {
+      auto precise_bn = std::make_shared<std::size_t>(0);
+      app.add_option("--precise-bn", *precise_bn,
+                     "At the end (the epochs or --max-steps; not after --max-minutes or Ctrl-C), recompute "
+                     "BatchNorm's statistics exactly over the first N "
+                     "training frames, unaugmented (precise BN; a time-boxed run's running averages lag "
+                     "its weights); 0: keep them")
+          ->capture_default_str();
+      return [a, precise_bn] {
         const lde::nn::DetectorConfig config = lde::cli::train::config(*a);
         const int threads = lde::nn::set_torch_threads(lde::cli::train::threads(*a));
         const torch::Device device = lde::nn::parse_device(a->device);
@@ -34,6 +41,7 @@ lde::cli::Register reg{
 
         lde::nn::TrainRunOptions run = lde::cli::train::run_options(*a, device);
         run.range = gt.range;
+        run.precise_bn_samples = *precise_bn;
         return lde::cli::train::run(*a, config, run, "checkpoint", [&](const lde::nn::TrainRunOptions& r) {
           return lde::nn::train_detector(samples, config, r);
         });

@@ -3,11 +3,21 @@
 // §10 `adabn`), and statistics over the ranks of a data-parallel run (SyncBN, as PyTorch's
 // SyncBatchNorm, which has no CPU path there).
 
+#include <functional>
+
 #include <torch/torch.h>
 
 namespace lde::nn {
 
 class Distributed;  // lde/nn/distributed.hpp
+
+/// BatchNorm statistics recomputed exactly: "precise BN" (Wu & Johnson 2021) on the training data,
+/// AdaBN's estimate on another domain's. Resets the running statistics of every BatchNorm1d/2d in
+/// `module`, calls `forward_all` (which runs the data through the module, in batches of the
+/// training size) in train mode without gradients, so that the statistics become the average over
+/// those batches, then restores each layer's momentum and the module's mode. Returns the number of
+/// BatchNorm layers.
+int recompute_batchnorm(torch::nn::Module& module, const std::function<void()>& forward_all);
 
 /// Resets the running statistics of every BatchNorm1d/2d in `module` and sets its momentum to
 /// None, so the following forward passes in train mode accumulate the exact mean and variance of

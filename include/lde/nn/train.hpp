@@ -116,6 +116,12 @@ struct TrainRunOptions {
   /// lde/nn/batchnorm.hpp), so N ranks × batch b compute what one process with batch N·b computes.
   /// False: by each rank's own batch (DDP's default; poor with one or two frames per rank).
   bool sync_batchnorm = true;
+  /// At the run's planned end (its epochs or max_steps; not after the time box or a stop request,
+  /// which --resume continues): BatchNorm's statistics recomputed exactly over the
+  /// first N training samples, unaugmented, in batches of the training size ("precise BN",
+  /// recompute_batchnorm), and the checkpoint written again. A time-boxed run at a constant rate
+  /// otherwise ends with running averages that lag the weights (docs/results.md, issue 16). 0: off.
+  std::size_t precise_bn_samples = 0;
   /// Called before each epoch's sample order is drawn (also for the epoch a resumed run continues),
   /// on the training thread with no batch being prepared: the place to change what `samples`
   /// yields (a curriculum's label selection, regenerated pseudo labels).
