@@ -109,9 +109,11 @@ void validate(const DetectorConfig& c, const std::string& src) {
   require(l.focal_gamma >= 0 && finite(l.focal_gamma), src, "loss.focal_gamma", "must be >= 0");
   require(l.smooth_l1_beta > 0 && finite(l.smooth_l1_beta), src, "loss.smooth_l1_beta",
           "must be > 0");
-  require(l.cls_weight >= 0 && finite(l.cls_weight), src, "loss.cls_weight", "must be >= 0");
-  require(l.box_weight >= 0 && finite(l.box_weight), src, "loss.box_weight", "must be >= 0");
-  require(l.dir_weight >= 0 && finite(l.dir_weight), src, "loss.dir_weight", "must be >= 0");
+  // A weight of 1e18 is no typo the trainer can survive: float32 gradients overflow at step 1.
+  const auto weight_ok = [](double w) { return w >= 0 && w <= 1e6 && finite(w); };
+  require(weight_ok(l.cls_weight), src, "loss.cls_weight", "must be in [0, 1e6]");
+  require(weight_ok(l.box_weight), src, "loss.box_weight", "must be in [0, 1e6]");
+  require(weight_ok(l.dir_weight), src, "loss.dir_weight", "must be in [0, 1e6]");
   require(finite(l.dir_offset_rad), src, "loss.dir_offset_rad", "must be finite");
   const auto& q = c.post;
   require(q.score_threshold >= 0 && q.score_threshold < 1, src, "post.score_threshold",
