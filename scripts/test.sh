@@ -3,8 +3,8 @@
 # runs every test through CTest.
 #   scripts/test.sh --sanitize   instead: the torch-free modules and their tests (the fuzz
 #                                regression runs and the CLI tests included) under ASan + UBSan
-#                                (-DLDE_SANITIZE=ON) in build-san/. Not part of the default run
-#                                yet: its cost on CI's 2 cores is not measured (docs/reliability.md).
+#                                (-DLDE_SANITIZE=ON) in build-san/. Not part of the default run:
+#                                its cold build alone is ~105 CPU-minutes here (docs/reliability.md).
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 bash "$root/scripts/setup.sh"
