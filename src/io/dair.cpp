@@ -67,6 +67,17 @@ Calib read_calib(const fs::path& path) {
   return c;
 }
 
+// A file named by a data_info.json entry. That it is missing is the entry's fault, so the error
+// names the entry and its key (read_file would name only the path it was given).
+const fs::path& listed(const fs::path& path, const std::string& entry, const char* key) {
+  std::error_code ec;
+  if (!fs::is_regular_file(path, ec))
+    throw DataError(entry, key,
+                    fmt::format("'{}': {}", path.string(),
+                                fs::exists(path, ec) ? "not a regular file" : "no such file"));
+  return path;
+}
+
 // A box from the 8 world points (devkit order), checked to be a box.
 core::Box3D box_from_corners(const Json& pts) {
   if (pts.size() != 8) pts.fail(fmt::format("expected 8 corners, got {}", pts.size()));
@@ -84,6 +95,9 @@ core::Box3D box_from_corners(const Json& pts) {
   b.w = (left - right).head<2>().norm();
   b.h = ((c[4] + c[5] + c[6] + c[7]) / 4 - (c[0] + c[1] + c[2] + c[3]) / 4).z();
   b.yaw = std::atan2(front.y() - back.y(), front.x() - back.x());
+  // Finite corners can still overflow (|x| near 1e308): the corner check below would compare NaNs.
+  for (double v : {b.x, b.y, b.z, b.l, b.w, b.h, b.yaw})
+    if (!std::isfinite(v)) pts.fail("the corners are too large to make a finite box");
   if (!(b.h > 0)) pts.fail("top corners (4–7) are not above the bottom ones (0–3)");
   // Our corner i is theirs: 0 → 0 (+l,+w), 1 → 3 (−l,+w), 2 → 2 (−l,−w), 3 → 1 (+l,−w), top alike.
   const auto mine = b.corners();
@@ -193,6 +207,8 @@ DairDataset::DairDataset(fs::path root, DairOptions options)
     if (iit == inf_by_name.end())
       ipc.fail(fmt::format("no entry for '{}' in {}", basename_of(ipc.str()), inf_path.string()));
     const Json v = veh[vit->second], i = inf[iit->second];
+    f.vehicle_entry = fmt::format("{}[{}]", veh_path.string(), vit->second);
+    f.infra_entry = fmt::format("{}[{}]", inf_path.string(), iit->second);
     const fs::path vside = root_ / "vehicle-side", iside = root_ / "infrastructure-side";
     f.lidar_to_novatel = vside / v.at("calib_lidar_to_novatel_path").str();
     f.novatel_to_world = vside / v.at("calib_novatel_to_world_path").str();
@@ -273,14 +289,18 @@ core::Frame DairDataset::frame(std::size_t i) const {
   veh.id = 0;
   veh.kind = core::AgentKind::vehicle;
   veh.lidar = options_.vehicle_lidar;
-  veh.T_world_from_sensor = read_calib(ref.novatel_to_world).T * read_calib(ref.lidar_to_novatel).T;
-  veh.cloud = read_pcd(ref.vehicle_pcd, {.intensity_scale = options_.intensity_scale});
+  veh.T_world_from_sensor =
+      read_calib(listed(ref.novatel_to_world, ref.vehicle_entry, "calib_novatel_to_world_path")).T *
+      read_calib(listed(ref.lidar_to_novatel, ref.vehicle_entry, "calib_lidar_to_novatel_path")).T;
+  veh.cloud = read_pcd(listed(ref.vehicle_pcd, ref.entry, "vehicle_pointcloud_path"),
+                       {.intensity_scale = options_.intensity_scale});
 
   core::AgentFrame inf;
   inf.id = 1;
   inf.kind = core::AgentKind::infrastructure;
   inf.lidar = options_.infrastructure_lidar;
-  const Calib inf_calib = read_calib(ref.virtuallidar_to_world);
+  const Calib inf_calib =
+      read_calib(listed(ref.virtuallidar_to_world, ref.infra_entry, "calib_virtuallidar_to_world_path"));
   inf.T_world_from_sensor = inf_calib.T;
   double dx = ref.delta_x, dy = ref.delta_y;
   if (!ref.has_offset) {
@@ -291,11 +311,15 @@ core::Frame DairDataset::frame(std::size_t i) const {
     dy = inf_calib.relative_error->y();
   }
   inf.T_world_from_sensor.translation() += Eigen::Vector3d(dx, dy, 0.0);
-  inf.cloud = read_pcd(ref.infra_pcd, {.intensity_scale = options_.intensity_scale});
+  inf.cloud = read_pcd(listed(ref.infra_pcd, ref.entry, "infrastructure_pointcloud_path"),
+                       {.intensity_scale = options_.intensity_scale});
 
-  const fs::path& label_path = options_.labels == DairLabelSource::cooperative ? ref.coop_label
-                               : options_.labels == DairLabelSource::vehicle   ? ref.vehicle_label
-                                                                               : ref.infra_label;
+  const fs::path& label_path =
+      options_.labels == DairLabelSource::cooperative
+          ? listed(ref.coop_label, ref.entry, "cooperative_label_path")
+      : options_.labels == DairLabelSource::vehicle
+          ? listed(ref.vehicle_label, ref.vehicle_entry, "label_lidar_path")
+          : listed(ref.infra_label, ref.infra_entry, "label_lidar_path");
   const nlohmann::json doc = rd::load_json(label_path);
   const Json labels(doc, label_path.string(), "");
   for (std::size_t k = 0, n = labels.size(); k < n; ++k) {

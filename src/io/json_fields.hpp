@@ -139,8 +139,38 @@ inline std::string dump_rows(const nlohmann::ordered_json& top,
   return out;
 }
 
+/// Deepest nesting of arrays and objects a document may have. nlohmann::json parses any depth,
+/// but copies, compares and dumps values recursively: a label file whose provenance held 100 000
+/// nested arrays overflowed the stack when read_detections copied it (scripts/malformed.sh). The
+/// files LDE reads nest fewer than 10 levels.
+inline constexpr int kMaxJsonDepth = 256;
+
+/// DataError if `text` nests arrays/objects deeper than kMaxJsonDepth (brackets inside strings
+/// do not count; unbalanced ones are left to the parser).
+inline void check_json_depth(const std::string& text, const std::string& file) {
+  int depth = 0;
+  bool in_string = false, escaped = false;
+  for (std::size_t i = 0; i < text.size(); ++i) {
+    const char c = text[i];
+    if (in_string) {
+      if (escaped) escaped = false;
+      else if (c == '\\') escaped = true;
+      else if (c == '"') in_string = false;
+    } else if (c == '"') {
+      in_string = true;
+    } else if (c == '[' || c == '{') {
+      if (++depth > kMaxJsonDepth)
+        throw DataError(file, "", "malformed JSON: nested deeper than " + std::to_string(kMaxJsonDepth) +
+                                      " levels (at byte " + std::to_string(i) + ")");
+    } else if (c == ']' || c == '}') {
+      --depth;
+    }
+  }
+}
+
 /// Parses `text` (the contents of `file`); a syntax error is a DataError naming the byte offset.
 inline nlohmann::json parse_json(const std::string& text, const std::string& file) {
+  check_json_depth(text, file);
   try {
     return nlohmann::json::parse(text);
   } catch (const nlohmann::json::exception& e) {

@@ -332,14 +332,17 @@ core::PointCloud parse_pcd(std::string_view bytes, const std::string& source,
       break;
     }
     case PcdEncoding::ascii: {
-      // Every point takes at least one character per value plus a separator.
-      if (n > data.size() / 2)
-        throw DataError(source, "DATA",
-                        fmt::format("truncated ascii data: {} bytes cannot hold {} points", data.size(), n));
-      buffer.resize(total);
-      std::size_t pos = 0, line_no = 0, point = 0;
+      // Every value takes at least one character plus a separator (the last one may lack its
+      // newline): n·values ≤ (bytes + 1) / 2. Checked per value, not per point: a huge COUNT
+      // would otherwise make us allocate n × COUNT elements for a few bytes of data.
       std::size_t values_per_point = 0;
       for (const auto& f : h.fields) values_per_point += f.count;
+      if (n > 0 && values_per_point > (data.size() + 1) / 2 / n)
+        throw DataError(source, "DATA",
+                        fmt::format("truncated ascii data: {} bytes cannot hold {} points of {} values",
+                                    data.size(), n, values_per_point));
+      buffer.resize(total);
+      std::size_t pos = 0, line_no = 0, point = 0;
       while (pos < data.size()) {
         std::size_t eol = data.find('\n', pos);
         if (eol == std::string_view::npos) eol = data.size();

@@ -6,6 +6,7 @@
 #include <charconv>
 #include <system_error>
 
+#include "json_fields.hpp"
 #include "lde/io/atomic_file.hpp"
 
 namespace lde::io::rd {
@@ -116,6 +117,7 @@ Eigen::Matrix3d Json::rotation3() const {
 
 nlohmann::json load_json(const fs::path& path) {
   const std::string text = read_file(path);
+  detail::check_json_depth(text, path.string());
   try {
     return nlohmann::json::parse(text);
   } catch (const nlohmann::json::exception& e) {

@@ -155,7 +155,10 @@ V2xSimDataset::V2xSimDataset(fs::path root, V2xSimOptions options)
     if (auto kf = r.find("is_key_frame"); kf && !kf->boolean()) continue;
     AgentRef a;
     a.k = *k;
-    a.file = root_ / r.at("filename").str();
+    const Json filename = r.at("filename");
+    a.file = root_ / filename.str();
+    a.listed_in = filename.file();
+    a.listed_as = filename.path();
     const Eigen::Isometry3d T_ego_from_sensor = pose_of(cs);
     a.T_world_from_sensor = pose_of(ego.get(r.at("ego_pose_token"))) * T_ego_from_sensor;
     a.mount_height_m = T_ego_from_sensor.translation().z();
@@ -255,6 +258,13 @@ core::Frame V2xSimDataset::frame(std::size_t i) const {
     af.lidar = options_.lidar;
     if (a.mount_height_m > 0) af.lidar.mount_height_m = a.mount_height_m;
     af.T_world_from_sensor = a.T_world_from_sensor;
+    // A sweep that sample_data.json names but that is not there is that row's fault: name it
+    // (read_file would name only the path).
+    std::error_code ec;
+    if (!fs::is_regular_file(a.file, ec))
+      throw DataError(a.listed_in, a.listed_as,
+                      fmt::format("'{}': {}", a.file.string(),
+                                  fs::exists(a.file, ec) ? "not a regular file" : "no such file"));
     const std::string bytes = read_file(a.file);
     const std::size_t stride = kValuesPerPoint * sizeof(float);
     if (bytes.size() % stride != 0)

@@ -191,6 +191,28 @@ TEST(DairMalformed, ErrorsNameTheFileAndKey) {
   lde::test::write_text(label, label_good);
   EXPECT_NO_THROW(ds.frame(1));
 
+  // A file that an index entry names but that is missing: the entry and key are named.
+  {
+    const fs::path veh = tmp / "vehicle-side" / "data_info.json";
+    const std::string veh_good = lde::test::read_text(veh);
+    edit(veh, "calib/novatel_to_world/000010.json", "calib/novatel_to_world/missing.json");
+    lde::io::DairDataset ds2(tmp);
+    lde::test::expect_data_error([&] { ds2.frame(1); }, "vehicle-side/data_info.json[0]", "calib_novatel_to_world_path");
+    lde::test::write_text(veh, veh_good);
+    edit(coop, "cooperative/label_world/000010.json", "cooperative/label_world");  // a directory
+    lde::io::DairDataset ds3(tmp);
+    lde::test::expect_data_error([&] { ds3.frame(1); }, "cooperative/data_info.json[0]", "cooperative_label_path");
+    lde::test::write_text(coop, coop_good);
+  }
+  // Finite corners whose box is not (|x| near 1e308 overflows the edge lengths).
+  {
+    nlohmann::json j = nlohmann::json::parse(label_good);
+    j[0]["world_8_points"][4][0] = -1e308;
+    lde::test::write_text(label, j.dump());
+    lde::test::expect_data_error([&] { ds.frame(1); }, "label_world/000010.json", "[0].world_8_points");
+    lde::test::write_text(label, label_good);
+  }
+
   // No system_error_offset and no relative_error.
   const fs::path inf = tmp / "infrastructure-side" / "calib" / "virtuallidar_to_world" / "001011.json";
   edit(inf, "\"relative_error\"", "\"other\"");

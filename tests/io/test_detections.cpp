@@ -152,6 +152,34 @@ TEST(Detections, MalformedAndTruncatedFiles) {
   EXPECT_THROW((void)read_detections(temp_file("absent.json")), IoError);
 }
 
+TEST(Detections, DeepNestingIsRefusedBeforeItOverflowsTheStack) {
+  // nlohmann::json parses any depth but copies recursively: 200 000 nested arrays in an extra
+  // key (a label file's provenance) overflowed the stack (scripts/malformed.sh, lde adapt).
+  const fs::path p = temp_file("deep.json");
+  const std::size_t n = 200000;
+  {
+    std::ofstream out(p, std::ios::trunc);
+    out << R"({"format": "lde-detections", "version": 1, "coordinates": "learner", "frames": [], )"
+        << R"("provenance": {"method": "lde", "note": "[{\"]]", "input": )" << std::string(n, '[')
+        << std::string(n, ']') << "}}";
+  }
+  try {
+    (void)read_detections(p);
+    FAIL() << "expected DataError";
+  } catch (const DataError& e) {
+    EXPECT_EQ(e.path(), p.string());
+    EXPECT_NE(std::string(e.what()).find("nested deeper than"), std::string::npos) << e.what();
+  }
+  // Brackets inside strings do not count; 200 levels are fine.
+  {
+    std::ofstream out(p, std::ios::trunc);
+    out << R"({"format": "lde-detections", "version": 1, "coordinates": "learner", "frames": [], )"
+        << R"("note": ")" << std::string(1000, '[') << R"(", "provenance": )" << std::string(200, '[')
+        << std::string(200, ']') << "}";
+  }
+  EXPECT_NO_THROW((void)read_detections(p));
+}
+
 TEST(Detections, FailedWriteKeepsThePreviousFile) {
   const fs::path p = temp_file("keep.json");
   write_detections(sample(), p);

@@ -351,6 +351,15 @@ TEST(PcdMalformed, HugePointCountsDoNotAllocate) {
   c.append(reinterpret_cast<const char*>(words), 8);
   c.append(20, '\x01');
   expect_data_error([&] { lde::io::parse_pcd(c, "huge_c.pcd"); }, "huge_c.pcd", "DATA");
+  // ascii: a huge COUNT on a few bytes of data (2^31 - 1 doubles a point; scripts/malformed.sh
+  // found it as std::bad_alloc, an internal error).
+  std::string a = "FIELDS x y z intensity\nSIZE 4 4 4 8\nTYPE F F F F\nCOUNT 1 1 1 2147483647\nWIDTH 50\n"
+                  "HEIGHT 1\nDATA ascii\n";
+  for (int i = 0; i < 50; ++i) a += "1 2 3 0.5\n";
+  expect_data_error([&] { lde::io::parse_pcd(a, "huge_d.pcd"); }, "huge_d.pcd", "DATA");
+  // The bound is exact: n points of v one-character values need n·v·2 − 1 bytes.
+  EXPECT_EQ(lde::io::parse_pcd("FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 2\nHEIGHT 1\nDATA ascii\n1 2 3\n4 5 6",
+                               "tight.pcd").size(), 2u);
 }
 
 TEST(PcdMalformed, MissingFileIsIoError) {

@@ -152,5 +152,9 @@ TEST(V2xSimMalformed, ErrorsNameTheFileAndKey) {
   const std::string pts = lde::test::read_text(bin);
   lde::test::write_text(bin, pts.substr(0, pts.size() - 6));  // truncated mid-point
   lde::test::expect_data_error([&] { ds.frame(0); }, "scene_1_000000.pcd.bin", "size");
+  lde::test::write_text(bin, pts);
+  // A sweep that sample_data.json names but that is missing: the row and key are named.
+  fs::remove(bin);
+  lde::test::expect_data_error([&] { ds.frame(0); }, "sample_data.json", "[1].filename");
   fs::remove_all(tmp);
 }

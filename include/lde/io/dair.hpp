@@ -80,6 +80,7 @@ class DairDataset final : public core::Dataset {
     bool has_offset = false;
     double delta_x = 0, delta_y = 0;
     std::string entry;  // "cooperative/data_info.json[k]" for errors
+    std::string vehicle_entry, infra_entry;  // the side entries ("vehicle-side/data_info.json[k]")
   };
   std::filesystem::path root_;
   DairOptions options_;

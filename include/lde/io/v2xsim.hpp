@@ -61,6 +61,7 @@ class V2xSimDataset final : public core::Dataset {
   struct AgentRef {
     int k = 0;
     std::filesystem::path file;
+    std::string listed_in, listed_as;  // sample_data.json and "[i].filename", for errors
     Eigen::Isometry3d T_world_from_sensor = Eigen::Isometry3d::Identity();
     double mount_height_m = 0;
   };
