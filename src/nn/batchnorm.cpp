@@ -65,11 +65,6 @@ torch::Tensor per_channel(const torch::Tensor& v, const torch::Tensor& x) {
   return v.view(shape);
 }
 
-struct Running {
-  torch::Tensor mean, var, batches;  // undefined when the layer tracks no running statistics
-  double momentum = -1;              // < 0: cumulative average (momentum None)
-};
-
 class SyncBatchNorm : public torch::autograd::Function<SyncBatchNorm> {
  public:
   static torch::Tensor forward(AutogradContext* ctx, const torch::Tensor& x, const torch::Tensor& weight,
