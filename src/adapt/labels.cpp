@@ -101,6 +101,19 @@ LabelSet read_label_set(const std::filesystem::path& path) {
     throw DataError(path.string(), "provenance",
                     "not a label file written by `lde labels` (no provenance with a method)");
   }
+  // The fields that lde adapt reads from the provenance, by type (a number where a name belongs
+  // escaped as nlohmann's type_error: found by scripts/malformed.sh).
+  const auto& prov = set.extra.at("provenance");
+  if (!prov.at("method").is_string()) throw DataError(path.string(), "provenance.method", "must be a string");
+  if (prov.contains("input")) {
+    const auto& in = prov.at("input");
+    if (!in.is_object()) throw DataError(path.string(), "provenance.input", "must be an object");
+    for (const char* key : {"data", "split"}) {
+      if (in.contains(key) && !in.at(key).is_string()) {
+        throw DataError(path.string(), std::string("provenance.input.") + key, "must be a string");
+      }
+    }
+  }
   return labels_from_detections(set, path.string());
 }
 
