@@ -24,7 +24,7 @@
 #                      with --rerun-timeout (default 120) and is a hang only if it needs more than
 #                      S seconds of CPU or does not end
 #     --rss-mb M       a run using more resident memory is killed and fails (default 2048; the
-#                      largest legitimate run here needs ~300 MB). --plain uses ulimit -v 4×M
+#                      largest legitimate run here needs ~400 MB). --plain uses ulimit -v 4×M
 #                      instead of a watchdog, so there a blow-up ends as whatever the command
 #                      makes of the bad_alloc, and only the resident peak above M counts
 #     --plain          exec lde for every run (default: a fork server, see below)
@@ -227,7 +227,9 @@ command_for() {
 
 # --- The campaign -----------------------------------------------------------------------------
 summary=$out/summary.tsv
-[[ -f $summary ]] || printf 'format\tfiles\taccepted\tclear\tfailures\tinternal\tsignal\thang\tmemory\tunnamed\tother_exit\tslow_reruns\tmax_cpu_ms\tmax_rss_kb\twall_s\tseed\tmode\tlde\n' >"$summary"
+summary_header=$'format\tfiles\taccepted\tclear\tfailures\tinternal\tsignal\thang\tmemory\tunnamed\tother_exit\tslow_reruns\tmax_cpu_ms\tmax_rss_kb\twall_s\tseed\tmode\tlde'
+# One row per format: a format run again replaces its row; a summary of another layout is replaced.
+[[ -f $summary && $(head -1 "$summary") == "$summary_header" ]] || printf '%s\n' "$summary_header" >"$summary"
 printf '%-11s %6s %9s %7s %9s   %s\n' format files accepted clear failures "(internal/signal/hang/memory/unnamed/other)"
 t_all=$(date +%s)
 for fmt in "${formats[@]}"; do
@@ -347,6 +349,7 @@ for fmt in "${formats[@]}"; do
   fails=$((internal + sig + hang + memory + unnamed + other))
   wall=$(( $(date +%s) - t_fmt ))
   mode=forkserver; ((plain)) && mode=plain
+  grep -v "^$fmt"$'\t' "$summary" >"$summary.new"; mv "$summary.new" "$summary"
   printf '%s\t%d\t%d\t%d\t%d\t%d\t%d\t%d\t%d\t%d\t%d\t%d\t%s\t%s\t%d\t%s\t%s\t%s\n' "$fmt" "$n" "$acc" "$clear" "$fails" \
     "$internal" "$sig" "$hang" "$memory" "$unnamed" "$other" "$slow" "$max_cpu" "$max_rss" "$wall" "$seed" "$mode" "$lde_sum" >>"$summary"
   printf '%-11s %6d %9d %7d %9d   (%d/%d/%d/%d/%d/%d) %ds, max %s ms CPU and %s MB a run, %d slow reruns\n' "$fmt" \
