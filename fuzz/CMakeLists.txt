@@ -3,7 +3,7 @@
 #   - LDE_BUILD_FUZZ=ON (clang, scripts/fuzz.sh): libFuzzer binaries fuzz_<name> with ASan+UBSan;
 #   - the tests (any compiler): fuzz_regress_<name>, the harness behind standalone_main.cpp, run in
 #     CTest over the committed corpus (corpus/<name>) and every crash input found (crashes/<name>).
-set(LDE_FUZZ_HARNESSES pcd packet detections profile native opv2v dair v2xsim)
+set(LDE_FUZZ_HARNESSES pcd packet detections profile native opv2v dair v2xsim checkpoint)
 set(LDE_FUZZ_DEPS_pcd lde_io)
 set(LDE_FUZZ_DEPS_packet lde_comm ZLIB::ZLIB)
 set(LDE_FUZZ_DEPS_detections lde_io)
@@ -12,6 +12,7 @@ set(LDE_FUZZ_DEPS_native lde_io)
 set(LDE_FUZZ_DEPS_opv2v lde_io)
 set(LDE_FUZZ_DEPS_dair lde_io)
 set(LDE_FUZZ_DEPS_v2xsim lde_io)
+set(LDE_FUZZ_DEPS_checkpoint lde_io)
 # The profile loader lives in lde_nn but is torch-free: compile it into its harness directly.
 set(LDE_FUZZ_SOURCES_profile ${CMAKE_SOURCE_DIR}/src/nn/config.cpp)
 

@@ -11,7 +11,7 @@
 #     --no-build    use the harnesses already in build-fuzz/ (e.g. while another build runs there)
 #     --seeds       regenerate fuzz/corpus/* seeds from tests/data (fuzz_make_seeds) first
 #     --minimize    afterwards, replace fuzz/corpus/<h> by a minimal set with the same coverage
-#     HARNESS       pcd packet detections profile native opv2v dair v2xsim (default: all)
+#     HARNESS       pcd packet detections profile native opv2v dair v2xsim checkpoint (default: all)
 # Per harness: build-fuzz/campaign/<h>.log (libFuzzer's output, final stats), new crash inputs in
 # build-fuzz/campaign/artifacts/<h>/, the grown corpus in build-fuzz/campaign/corpus/<h>/.
 set -euo pipefail
@@ -30,7 +30,7 @@ while (($#)); do
     *) harnesses+=("$1"); shift ;;
   esac
 done
-((${#harnesses[@]})) || harnesses=(pcd packet detections profile native opv2v dair v2xsim)
+((${#harnesses[@]})) || harnesses=(pcd packet detections profile native opv2v dair v2xsim checkpoint)
 
 if ((build_it)); then
 bash "$root/scripts/setup.sh"

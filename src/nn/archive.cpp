@@ -4,6 +4,7 @@
 
 #include "lde/core/error.hpp"
 #include "lde/io/atomic_file.hpp"
+#include "lde/io/pt_archive.hpp"
 
 namespace lde::nn::archive {
 
@@ -54,6 +55,8 @@ void finish_and_save(const std::filesystem::path& path, torch::serialize::Output
 torch::serialize::InputArchive open(const std::filesystem::path& path) {
   const std::string bytes = io::read_file(path);
   if (bytes.empty()) throw DataError(path.string(), "", "empty checkpoint file");
+  // What LibTorch's loader trusts (storage sizes, memo indices) is checked before it sees the file.
+  io::check_pt_archive(bytes, path.string());
   torch::serialize::InputArchive ar;
   try {
     ar.load_from(bytes.data(), bytes.size(), torch::kCPU);

@@ -4,9 +4,12 @@
 
 #include <cmath>
 #include <filesystem>
+#include <functional>
 #include <fstream>
 #include <numbers>
 #include <random>
+
+#include <zlib.h>
 
 #include "lde/core/error.hpp"
 #include "lde/eval/ap.hpp"
@@ -512,6 +515,102 @@ TEST(Checkpoint, CorruptTruncatedAndForeignFilesAreClearErrors) {
   // No training state: not resumable, and no optimizer state to load.
   torch::optim::Adam adam(m->parameters());
   EXPECT_THROW(lde::nn::load_optimizer_state(dir / "good.pt", adam), lde::DataError);
+  fs::remove_all(dir);
+}
+
+/// Rewrites the stored record `name` of a zip in place (same length) and fixes its CRC-32 where the
+/// zip keeps it (central directory, local header, data descriptor), as another tool's damage would
+/// leave it: LibTorch's own CRC check then passes, and only the archive check stands between the
+/// file and its loader.
+void patch_record(std::string& zip, const std::string& name, const std::function<void(std::string&)>& edit) {
+  auto le = [&](std::size_t at, int n) {
+    std::uint64_t v = 0;
+    for (int i = n - 1; i >= 0; --i) v = v << 8 | std::uint8_t(zip[at + i]);
+    return static_cast<std::size_t>(v);
+  };
+  auto put32 = [&](std::size_t at, std::uint32_t v) {
+    for (int i = 0; i < 4; ++i) zip[at + i] = char((v >> (8 * i)) & 0xff);
+  };
+  std::size_t cd = std::string::npos;
+  for (std::size_t p = 0; (p = zip.find("PK\x01\x02", p)) != std::string::npos; ++p)
+    if (le(p + 28, 2) == name.size() && zip.compare(p + 46, name.size(), name) == 0) {
+      cd = p;
+      break;
+    }
+  ASSERT_NE(cd, std::string::npos) << name;
+  ASSERT_EQ(le(cd + 10, 2), 0u) << "record is compressed";
+  const std::size_t size = le(cd + 24, 4), local = le(cd + 42, 4);
+  const std::size_t data = local + 30 + le(local + 26, 2) + le(local + 28, 2);
+  std::string record = zip.substr(data, size);
+  edit(record);
+  ASSERT_EQ(record.size(), size);
+  zip.replace(data, size, record);
+  const auto crc = static_cast<std::uint32_t>(crc32(0, reinterpret_cast<const Bytef*>(record.data()), record.size()));
+  put32(cd + 16, crc);
+  if (le(local + 6, 2) & 0x08) {  // sizes and CRC in a data descriptor after the data
+    put32(zip.compare(data + size, 4, "PK\x07\x08") == 0 ? data + size + 4 : data + size, crc);
+  } else {
+    put32(local + 14, crc);
+  }
+}
+
+TEST(Checkpoint, DamagedStorageSizeOrMemoIndexWithValidCrcAreDataErrorsNotCrashes) {
+  // The malformed-file campaign's two LibTorch failures (docs/reliability.md), on a real
+  // checkpoint: a pickle declaring more elements than a storage's record holds (LibTorch read
+  // past it: #221 SIGSEGV) and a memo index of 1.4e9 (LibTorch sized its memo table by it: #740).
+  const fs::path dir = temp_dir("damaged");
+  lde::nn::PointPillars m(tiny());
+  lde::nn::save_checkpoint(dir / "good.pt", m);
+  std::string good;
+  {
+    std::ifstream in(dir / "good.pt", std::ios::binary);
+    good.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  }
+  auto load_error = [&](const std::string& bytes) -> std::pair<std::string, std::string> {
+    std::ofstream(dir / "bad.pt", std::ios::binary) << bytes;
+    try {
+      (void)lde::nn::load_checkpoint(dir / "bad.pt");
+    } catch (const lde::DataError& e) {
+      return {e.field(), e.what()};
+    }
+    return {"(loaded)", ""};
+  };
+
+  std::string bytes = good;
+  patch_record(bytes, "archive/data.pkl", [](std::string& pkl) {
+    // The first storage's persistent id ends ... 'cpu' BINPUT n BININT1 numel TUPLE BINPERSID.
+    const auto at = pkl.find("cpu");
+    ASSERT_NE(at, std::string::npos);
+    ASSERT_EQ(pkl[at + 3], 'q');
+    ASSERT_EQ(pkl[at + 5], 'K');
+    pkl[at + 6] = char(std::uint8_t(pkl[at + 6]) + 40);
+  });
+  auto [field, what] = load_error(bytes);
+  EXPECT_EQ(field, "data/0") << what;
+  EXPECT_NE(what.find("record holds"), std::string::npos) << what;
+
+  // A training checkpoint (Adam's moments too) has more than 256 memo entries, so LONG_BINPUTs.
+  {
+    torch::optim::Adam adam(m->parameters());
+    auto loss = torch::zeros({});
+    for (const auto& p : m->parameters()) loss = loss + p.sum();
+    loss.backward();
+    adam.step();
+    lde::nn::TrainState state;
+    lde::nn::save_checkpoint(dir / "train.pt", m, &adam, &state);
+    std::ifstream in(dir / "train.pt", std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  }
+  patch_record(bytes, "archive/data.pkl", [](std::string& pkl) {
+    const std::string put256("r\x00\x01\x00\x00", 5);  // LONG_BINPUT 256
+    const auto at = pkl.find(put256);
+    ASSERT_NE(at, std::string::npos) << "the pickle has fewer than 257 memo entries";
+    pkl.replace(at, 5, std::string("r\x68\x01\x00\x54", 5));  // LONG_BINPUT 1409286504
+  });
+  std::tie(field, what) = load_error(bytes);
+  EXPECT_EQ(field, "data.pkl") << what;
+  EXPECT_NE(what.find("memo index 1409286504"), std::string::npos) << what;
+  EXPECT_NO_THROW((void)lde::nn::load_checkpoint(dir / "good.pt"));
   fs::remove_all(dir);
 }
 
