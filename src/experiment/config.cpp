@@ -10,6 +10,7 @@
 #include <sstream>
 
 #include "lde/core/error.hpp"
+#include "lde/nn/config.hpp"
 #include "lde/sim/presets.hpp"
 
 namespace lde::experiment {
@@ -133,6 +134,12 @@ ExperimentConfig parse_experiment_config(const std::string& text, const std::str
   c.file = source;
   r.get(root, "", "name", c.name, true);
   r.get(root, "", "profile", c.profile);
+  // Resolved now, so that a bad profile is named with this file and key before any work starts.
+  try {
+    (void)nn::load_profile(c.profile);
+  } catch (const Error& e) {
+    r.fail(root["profile"], "profile", e.what());
+  }
   if (root["seeds"]) {
     c.seeds = r.list<std::uint64_t>(root["seeds"], "seeds");
     if (c.seeds.empty()) r.fail(root["seeds"], "seeds", "needs at least one seed");

@@ -1,5 +1,8 @@
 #include "lde/io/detections.hpp"
 
+#include <fmt/format.h>
+
+#include <cmath>
 #include <map>
 #include <set>
 #include <utility>
@@ -29,15 +32,21 @@ json extra_of(const JsonField& f, const std::set<std::string>& known) {
   return extra;
 }
 
+// Bounds of a box in the learner's sensor frame: 10 km is beyond any LiDAR's range and 1 km beyond
+// any object's size. Finite but absurd values (1e39 m) otherwise reach the target assigner and a
+// fine-tuning run diverges at its first step.
+constexpr double kMaxCentreM = 1e4;
+constexpr double kMaxSizeM = 1e3;
+
 Detection read_box(const JsonField& b) {
   b.require_object();
   Detection d;
-  d.box.x = b.at("x").number();
-  d.box.y = b.at("y").number();
-  d.box.z = b.at("z").number();
-  d.box.l = b.at("l").number_at_least(0);
-  d.box.w = b.at("w").number_at_least(0);
-  d.box.h = b.at("h").number_at_least(0);
+  d.box.x = b.at("x").number_in(-kMaxCentreM, kMaxCentreM);
+  d.box.y = b.at("y").number_in(-kMaxCentreM, kMaxCentreM);
+  d.box.z = b.at("z").number_in(-kMaxCentreM, kMaxCentreM);
+  d.box.l = b.at("l").number_in(0, kMaxSizeM);
+  d.box.w = b.at("w").number_in(0, kMaxSizeM);
+  d.box.h = b.at("h").number_in(0, kMaxSizeM);
   d.box.yaw = b.at("yaw").number();
   if (auto s = b.find("score")) d.score = s->number();
   d.cls = b.at("class").str();
@@ -161,6 +170,15 @@ void write_detections(const DetectionSet& set, const std::filesystem::path& path
                           "frames[" + std::to_string(i) + "].boxes[" + std::to_string(k) + "]",
                           "refusing to write a non-finite value");
         }
+      }
+      // What the reader would refuse is not written either.
+      const bool inside = std::abs(b.x) <= kMaxCentreM && std::abs(b.y) <= kMaxCentreM && std::abs(b.z) <= kMaxCentreM &&
+                          b.l >= 0 && b.l <= kMaxSizeM && b.w >= 0 && b.w <= kMaxSizeM && b.h >= 0 && b.h <= kMaxSizeM;
+      if (!inside) {
+        throw DataError(path.string(), "frames[" + std::to_string(i) + "].boxes[" + std::to_string(k) + "]",
+                        fmt::format("refusing to write a box outside the format's bounds (centre within {} m, sizes "
+                                    "in [0, {}] m)",
+                                    kMaxCentreM, kMaxSizeM));
       }
     }
   }

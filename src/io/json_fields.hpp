@@ -67,6 +67,13 @@ class JsonField {
     if (v < lo) fail("must be >= " + format_number(lo) + ", got " + format_number(v));
     return v;
   }
+  /// A finite number in [lo, hi].
+  double number_in(double lo, double hi) const {
+    const double v = number();
+    if (v < lo || v > hi)
+      fail("must be in [" + format_number(lo) + ", " + format_number(hi) + "], got " + format_number(v));
+    return v;
+  }
   /// An integer in [lo, hi].
   std::int64_t integer(std::int64_t lo = std::numeric_limits<std::int64_t>::min(),
                        std::int64_t hi = std::numeric_limits<std::int64_t>::max()) const {

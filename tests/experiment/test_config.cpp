@@ -72,6 +72,15 @@ TEST(ExperimentConfig, BadValuesAreNamed) {
   bad_preset.replace(bad_preset.find("preset: v2xsim"), 14, "preset: mars");
   EXPECT_EQ(error_of(bad_preset).key(), "domains.v2xsim.preset");
   EXPECT_EQ(error_of("name: [unclosed\n").key(), "(file)");
+  // The profile is resolved while the config loads (the malformed-file campaign found a number
+  // there reported as a usage error naming neither file nor key).
+  std::string bad_profile = kMinimal;
+  bad_profile.replace(bad_profile.find("profile: tiny"), 13, "profile: 2147483648");
+  const ConfigError p = error_of(bad_profile);
+  EXPECT_EQ(p.source(), "x.yaml");
+  EXPECT_EQ(p.key(), "profile");
+  EXPECT_NE(std::string(p.what()).find("unknown profile '2147483648'"), std::string::npos) << p.what();
+  EXPECT_NE(std::string(p.what()).find("line 2"), std::string::npos) << p.what();
 }
 
 TEST(ExperimentConfig, MissingSectionsAreRequired) {
@@ -96,7 +105,7 @@ TEST(ExperimentConfig, TablesThatVaryLdeNeedIt) {
 }
 
 TEST(ExperimentConfig, ShippedConfigsLoad) {
-  for (const char* name : {"tiny", "demo", "reduced", "paper"}) {
+  for (const char* name : {"tiny", "demo", "reduced", "v2xsim-seeds", "paper"}) {
     const std::string path = std::string(LDE_SOURCE_DIR) + "/configs/experiments/" + name + ".yaml";
     EXPECT_NO_THROW(load_experiment_config(path)) << path;
   }

@@ -98,6 +98,12 @@ TEST(Detections, BadFieldsAreNamedByJsonPath) {
   j["frames"][0]["boxes"][0]["l"] = -1.0;
   EXPECT_EQ(error_field(j), "frames[0].boxes[0].l");
   j = good;
+  j["frames"][0]["boxes"][0]["h"] = 1e39;  // finite, but no box: a fine-tuning run diverged on it
+  EXPECT_EQ(error_field(j), "frames[0].boxes[0].h");
+  j = good;
+  j["frames"][0]["boxes"][0]["y"] = -2e4;
+  EXPECT_EQ(error_field(j), "frames[0].boxes[0].y");
+  j = good;
   j["frames"][0]["boxes"][0]["x"] = "10";
   EXPECT_EQ(error_field(j), "frames[0].boxes[0].x");
   j = good;
@@ -186,6 +192,10 @@ TEST(Detections, FailedWriteKeepsThePreviousFile) {
   const std::string before = read_file(p);
   DetectionSet bad = sample();
   bad.frames[0].boxes[1].box.yaw = std::nan("");
+  EXPECT_THROW(write_detections(bad, p), DataError);
+  EXPECT_EQ(read_file(p), before);
+  bad = sample();
+  bad.frames[0].boxes[0].box.l = 5e3;  // what read_detections would refuse
   EXPECT_THROW(write_detections(bad, p), DataError);
   EXPECT_EQ(read_file(p), before);
   EXPECT_THROW(write_detections(sample(), temp_file("no_dir") / "x.json"), IoError);
