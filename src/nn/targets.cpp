@@ -65,10 +65,14 @@ torch::Tensor direction_bins(const torch::Tensor& yaw, double dir_offset_rad) {
 
 namespace {
 
+// Sizes under a millimetre are no object (DAIR's reader drops them too); a positive denormal
+// (5e-324 m) becomes 0 in float and its size target log(0) = -inf diverged fine-tuning at step 1.
+constexpr double kMinSizeM = 1e-3;
+
 bool usable(const core::Box3D& b) {
   return std::isfinite(b.x) && std::isfinite(b.y) && std::isfinite(b.z) && std::isfinite(b.yaw) &&
-         std::isfinite(b.l) && std::isfinite(b.w) && std::isfinite(b.h) && b.l > 0 && b.w > 0 &&
-         b.h > 0;
+         std::isfinite(b.l) && std::isfinite(b.w) && std::isfinite(b.h) && b.l >= kMinSizeM && b.w >= kMinSizeM &&
+         b.h >= kMinSizeM;
 }
 
 // Per anchor: best IoU and which box; per box: its best IoU and the anchors reaching it.
@@ -147,7 +151,7 @@ UsableBoxes usable_boxes(std::span<const core::Box3D> in, const char* what) {
       out.boxes.push_back(in[i]);
       out.index.push_back(static_cast<std::int64_t>(i));
     } else {
-      log().warn("assign_targets: skipping a {} box with a non-finite or non-positive size/pose", what);
+      log().warn("assign_targets: skipping a {} box with a non-finite pose or a size under 1 mm", what);
     }
   }
   return out;

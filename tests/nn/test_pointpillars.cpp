@@ -560,10 +560,11 @@ TEST(Targets, NoBoxesAllNegativeAndBadBoxesSkipped) {
   const auto t = lde::nn::assign_targets(a, {}, {}, c);
   EXPECT_EQ(t.num_positive, 0);
   EXPECT_EQ(t.labels.eq(0).sum().item<std::int64_t>(), 8);
-  const std::vector<Box3D> bad{{2, 2, -1, 0, 1.6, 1.5, 0}, {NAN, 2, -1, 4, 1.6, 1.5, 0}};
+  // Zero, NaN, and a positive denormal height (0 in float: its target log(0) was -inf).
+  const std::vector<Box3D> bad{{2, 2, -1, 0, 1.6, 1.5, 0}, {NAN, 2, -1, 4, 1.6, 1.5, 0}, {2, 2, -1, 4, 1.6, 5e-324, 0}};
   const auto tb = lde::nn::assign_targets(a, bad, {}, c);
   EXPECT_EQ(tb.num_positive, 0);
-  EXPECT_FALSE(torch::isnan(tb.box_targets).any().item<bool>());
+  EXPECT_TRUE(torch::isfinite(tb.box_targets).all().item<bool>());
   // A box far outside the grid matches nothing.
   const std::vector<Box3D> far{{500, 2, -1, 4, 1.6, 1.5, 0}};
   EXPECT_EQ(lde::nn::assign_targets(a, far, {}, c).num_positive, 0);
