@@ -5,6 +5,9 @@
 #                                regression runs and the CLI tests included) under ASan + UBSan
 #                                (-DLDE_SANITIZE=ON) in build-san/. Not part of the default run:
 #                                its cold build alone is ~105 CPU-minutes here (docs/reliability.md).
+#   scripts/test.sh --slurm      instead: installs Debian's Slurm (slurmctld, slurmd, slurm-client,
+#                                munge), builds, and runs tests/cli/nn_slurm_real.sh: a single-node
+#                                Slurm started on this machine runs a small experiment (needs root).
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 bash "$root/scripts/setup.sh"
@@ -16,6 +19,22 @@ if [[ ${1:-} == --sanitize ]]; then
   # Leaks are reported too; UBSan stops at the first finding (-fno-sanitize-recover).
   ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1} UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1} \
     ctest --output-on-failure --timeout 900 -j "$(nproc)"
+  exit
+fi
+if [[ ${1:-} == --slurm ]]; then
+  shift
+  missing=()
+  for p in slurmctld slurmd slurm-client munge; do
+    [[ $(dpkg-query -W -f='${Status}' "$p" 2>/dev/null || true) == "install ok installed" ]] || missing+=("$p")
+  done
+  if ((${#missing[@]})); then
+    sudo_cmd=(); [[ $(id -u) -ne 0 ]] && sudo_cmd=(sudo)
+    "${sudo_cmd[@]}" apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive "${sudo_cmd[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+  fi
+  LDE_BUILD_DIR=${LDE_BUILD_DIR:-$root/build} bash "$root/scripts/build.sh" -DLDE_BUILD_TESTS=ON "$@"
+  cd "${LDE_BUILD_DIR:-$root/build}"
+  LDE_TEST_SLURM=1 ctest --output-on-failure --timeout 900 -R '^cli\.nn_slurm_real$'
   exit
 fi
 LDE_BUILD_DIR=${LDE_BUILD_DIR:-$root/build} bash "$root/scripts/build.sh" -DLDE_BUILD_TESTS=ON "$@"

@@ -32,6 +32,7 @@
 #include "lde/nn/train.hpp"
 #include "lde/sim/sim_dataset.hpp"
 #include "lde/viz/bev.hpp"
+#include "slurm.hpp"
 
 namespace lde::experiment {
 namespace {
@@ -136,7 +137,17 @@ struct Stage {
   fs::path shipped;        // the artefact is this file of models/ (no run)
   std::string partial;     // a file whose presence means a checkpoint to resume
   std::function<std::vector<std::string>(const fs::path& dir)> run;
+  std::vector<int> deps;   // the stages whose keys `what` names: its inputs (set by Runner::add)
 };
+
+/// Every string value anywhere in `j`.
+void strings_of(const json& j, std::vector<std::string>& out) {
+  if (j.is_string()) {
+    out.push_back(j.get<std::string>());
+  } else if (j.is_structured()) {
+    for (const auto& v : j) strings_of(v, out);
+  }
+}
 
 /// What an adaptation run varies beyond method, setup and seed (Tables III–V).
 struct Variant {
@@ -181,6 +192,10 @@ class Runner {
   }
 
   RunSummary execute();
+  /// RunOptions::only_stage: the one stage, its inputs complete.
+  RunSummary execute_one(const std::string& id);
+  /// RunOptions::Executor::slurm: submits the stages to run as jobs; returns when submitted.
+  RunSummary submit_slurm();
 
  private:
   // --- planning --------------------------------------------------------------------------------
@@ -224,6 +239,10 @@ class Runner {
     if (r == nn::StopReason::stop_requested) throw Stopped{"interrupted"};
   }
 
+  /// Runs stage `i` into its store directory and records it complete (Stopped propagates).
+  void run_stage(Stage& s);
+  std::vector<PlannedStage> planned();
+
   // --- outputs ---------------------------------------------------------------------------------
   RunResult result_of(int run);
   std::vector<Table> tables(std::map<int, RunResult>& results, json& intervals);
@@ -240,6 +259,7 @@ class Runner {
 
   std::vector<Stage> stages_;
   std::map<std::string, int> by_id_;  // kind/key -> stage
+  std::map<std::string, int> by_key_;  // key -> stage
   std::map<std::string, int> data_of_domain_;
   std::map<std::string, int> setup_stage_;
   int cp_stage_ = -1;
@@ -273,8 +293,18 @@ void Runner::load_manifest() {
 int Runner::add(Stage s) {
   const std::string id = s.kind + "/" + s.key;
   if (auto it = by_id_.find(id); it != by_id_.end()) return it->second;
+  // Its inputs: a stage's `what` names each input by key (and is planned after them).
+  std::vector<std::string> strings;
+  strings_of(s.what, strings);
+  for (const auto& v : strings) {
+    if (auto it = by_key_.find(v); it != by_key_.end() &&
+        std::find(s.deps.begin(), s.deps.end(), it->second) == s.deps.end())
+      s.deps.push_back(it->second);
+  }
   stages_.push_back(std::move(s));
-  return by_id_[id] = static_cast<int>(stages_.size()) - 1;
+  const int i = static_cast<int>(stages_.size()) - 1;
+  by_key_[stages_[i].key] = i;
+  return by_id_[id] = i;
 }
 
 int Runner::data_stage(const SimData& d) {
@@ -756,9 +786,109 @@ std::string format_plan(const std::vector<PlannedStage>& plan) {
 
 namespace {
 
-RunSummary Runner::execute() {
+std::vector<PlannedStage> Runner::planned() {
+  std::vector<PlannedStage> plan;
+  for (const auto& s : stages_) plan.push_back({s.kind, s.key, s.name, state_of(s), s.estimate_s});
+  return plan;
+}
+
+void Runner::run_stage(Stage& s) {
+  const fs::path dir = store_.dir(s.kind, s.key);
+  fs::create_directories(dir);
+  const auto t = std::chrono::steady_clock::now();
+  const std::vector<std::string> files = s.run(dir);
+  json what = s.what;
+  what["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
+  store_.finish(s.kind, s.key, files, what);
+}
+
+RunSummary Runner::execute_one(const std::string& id) {
   RunSummary summary;
-  for (const auto& s : stages_) summary.plan.push_back({s.kind, s.key, s.name, state_of(s), s.estimate_s});
+  const auto it = by_id_.find(id);
+  if (it == by_id_.end()) throw UsageError(fmt::format("--only-stage {}: no such stage in the plan of {}", id, c_.file.string()));
+  Stage& s = stages_[it->second];
+  summary.plan.push_back({s.kind, s.key, s.name, state_of(s), s.estimate_s});
+  if (summary.plan.back().state == "cached" || summary.plan.back().state == "shipped") {
+    log().info("stage {} {} is complete already", s.kind, s.name);
+    summary.complete = true;
+    return summary;
+  }
+  for (int d : s.deps) {
+    const Stage& in = stages_[d];
+    if (in.shipped.empty() && !store_.complete(in.kind, in.key))
+      throw UsageError(fmt::format("--only-stage {}: its input {}/{} ({}) is not complete", id, in.kind, in.key, in.name));
+  }
+  log().info("stage {} {} (estimate {})", s.kind, s.name, format_duration_s(s.estimate_s));
+  try {
+    run_stage(s);
+    summary.ran = 1;
+    summary.complete = true;
+  } catch (const Stopped& st) {
+    summary.stopped = st.why;
+  }
+  summary.seconds = elapsed();
+  return summary;
+}
+
+RunSummary Runner::submit_slurm() {
+  RunSummary summary;
+  summary.plan = planned();
+  std::printf("lde experiment %s: plan\n%s", c_.name.c_str(), format_plan(summary.plan).c_str());
+  std::fflush(stdout);
+  if (o_.dry_run) return summary;
+  const fs::path out = fs::absolute(o_.out);
+  const fs::path jobs_dir = out / "slurm";
+  fs::create_directories(jobs_dir);
+  fs::create_directories(store_.root());
+  const fs::path lde = o_.slurm.lde.empty() ? fs::read_symlink("/proc/self/exe") : o_.slurm.lde;
+  std::vector<std::string> common = {lde.string(), "experiment", "--config", fs::absolute(c_.file).string(), "--out",
+                                     out.string(), "--threads", std::to_string(o_.threads)};
+  if (!o_.models_dir.empty()) common.insert(common.end(), {"--models", fs::absolute(o_.models_dir).string()});
+  if (o_.retrain) common.push_back("--retrain");
+  if (!o_.slurm.device.empty()) common.insert(common.end(), {"--device", o_.slurm.device});
+
+  std::map<int, std::string> job_of;
+  json jobs = json::object();
+  for (std::size_t i = 0; i < stages_.size(); ++i) {
+    const Stage& s = stages_[i];
+    const std::string& state = summary.plan[i].state;
+    if (state == "cached" || state == "shipped") continue;
+    slurm::Job job;
+    const std::string id = s.kind + "/" + s.key;
+    job.name = "lde-" + s.kind + "-" + s.key.substr(0, 8);
+    job.script = jobs_dir / (s.kind + "-" + s.key + ".sh");
+    job.log = jobs_dir / (s.kind + "-" + s.key + ".log");
+    for (int d : s.deps)
+      if (auto j = job_of.find(d); j != job_of.end()) job.after.push_back(j->second);
+    std::vector<std::string> argv = common;
+    argv.insert(argv.end(), {"--only-stage", id});
+    slurm::write_script(job.script, fmt::format("lde experiment {}: stage {} ({})", c_.name, s.name, id), argv);
+    job_of[static_cast<int>(i)] = slurm::submit(o_.slurm.sbatch, o_.slurm.args, job);
+    jobs[id] = {{"job", job_of[static_cast<int>(i)]}, {"name", s.name}, {"after", job.after}};
+    summary.jobs.emplace_back(id, job_of[static_cast<int>(i)]);
+    log().info("submitted {} {} as job {}{}", s.kind, s.name, job_of[static_cast<int>(i)],
+               job.after.empty() ? "" : " (after " + fmt::format("{}", fmt::join(job.after, ", ")) + ")");
+  }
+  // The tables, results.json and report: this same command, every stage then cached.
+  slurm::Job report;
+  report.name = "lde-report-" + c_.name;
+  report.script = jobs_dir / "report.sh";
+  report.log = jobs_dir / "report.log";
+  for (const auto& [i, id] : job_of) report.after.push_back(id);
+  slurm::write_script(report.script, fmt::format("lde experiment {}: the tables and report", c_.name), common);
+  const std::string rid = slurm::submit(o_.slurm.sbatch, o_.slurm.args, report);
+  jobs["report"] = {{"job", rid}, {"after", report.after}};
+  summary.jobs.emplace_back("report", rid);
+  io::write_file_atomic(jobs_dir / "jobs.json", jobs.dump(2) + "\n");
+  summary.seconds = elapsed();
+  return summary;
+}
+
+RunSummary Runner::execute() {
+  if (!o_.only_stage.empty()) return execute_one(o_.only_stage);
+  if (o_.executor == RunOptions::Executor::slurm) return submit_slurm();
+  RunSummary summary;
+  summary.plan = planned();
   std::printf("lde experiment %s: plan\n%s", c_.name.c_str(), format_plan(summary.plan).c_str());
   std::fflush(stdout);
   if (o_.dry_run) return summary;
@@ -783,13 +913,7 @@ RunSummary Runner::execute() {
       const double eta = done_est > 0 ? spent / done_est * (todo - done_est) : todo - done_est;
       log().info("stage {}/{}: {} {} (estimate {}; experiment ETA {})", k, total, s.kind, s.name,
                  format_duration_s(s.estimate_s), format_duration_s(std::max(0.0, eta)));
-      const fs::path dir = store_.dir(s.kind, s.key);
-      fs::create_directories(dir);
-      const auto t = std::chrono::steady_clock::now();
-      const std::vector<std::string> files = s.run(dir);
-      json what = s.what;
-      what["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
-      store_.finish(s.kind, s.key, files, what);
+      run_stage(s);
       done_est += s.estimate_s;
       ++summary.ran;
     }

@@ -25,6 +25,10 @@ struct ExperimentArgs {
   int threads = 0;
   std::string device = "cpu";
   double max_minutes = 0;
+  std::string executor = "local";
+  std::string sbatch = "sbatch";
+  std::vector<std::string> sbatch_args;
+  std::string only_stage;
 };
 
 int run(const ExperimentArgs& a) {
@@ -38,6 +42,11 @@ int run(const ExperimentArgs& a) {
   o.threads = nn::set_torch_threads(a.threads);
   o.device = nn::parse_device(a.device);
   o.max_seconds = a.max_minutes * 60;
+  o.executor = a.executor == "slurm" ? experiment::RunOptions::Executor::slurm : experiment::RunOptions::Executor::local;
+  o.slurm.sbatch = a.sbatch;
+  o.slurm.args = a.sbatch_args;
+  if (a.device != "cpu") o.slurm.device = a.device;
+  o.only_stage = a.only_stage;
   g_stop.store(false);
   o.stop = &g_stop;
   auto previous = std::signal(SIGINT, on_sigint);
@@ -50,6 +59,21 @@ int run(const ExperimentArgs& a) {
   }
   std::signal(SIGINT, previous);
   if (a.dry_run) return 0;
+  if (!a.only_stage.empty()) {
+    if (!s.stopped.empty()) {
+      std::printf("stage %s stopped (%s); run the same command again to continue it\n", a.only_stage.c_str(), s.stopped.c_str());
+      return g_stop.load() ? 130 : 75;  // EX_TEMPFAIL: not done, resumable
+    }
+    std::printf("stage %s complete (%d run)\n", a.only_stage.c_str(), s.ran);
+    return 0;
+  }
+  if (o.executor == experiment::RunOptions::Executor::slurm) {
+    std::printf("experiment %s: %zu Slurm jobs submitted (the last, %s, writes the tables into %s); jobs and logs in "
+                "%s/slurm/ (jobs.json); watch with `squeue`. Submitting again resubmits only what is not complete.\n",
+                config.name.c_str(), s.jobs.size(), s.jobs.empty() ? "-" : s.jobs.back().second.c_str(), a.out.c_str(),
+                a.out.c_str());
+    return 0;
+  }
   if (!s.tables.empty()) {
     // Table I on the terminal: the first table of tables.md.
     std::FILE* f = std::fopen(s.tables.c_str(), "r");
@@ -90,6 +114,17 @@ lde::cli::Register reg{
       app.add_option("--max-minutes", a->max_minutes, "Stop resumably after this wall time (0: none)")
           ->capture_default_str()
           ->check(CLI::NonNegativeNumber);
+      app.add_option("--executor", a->executor,
+                     "local: run the stages here, one after the other; slurm: submit each stage as an sbatch job "
+                     "depending on its inputs' jobs, and a last job for the tables (OUT on a shared file system)")
+          ->capture_default_str()
+          ->check(CLI::IsMember({"local", "slurm"}));
+      app.add_option("--sbatch", a->sbatch, "The sbatch command (--executor slurm)")->capture_default_str();
+      app.add_option("--sbatch-arg", a->sbatch_args,
+                     "An argument for every sbatch call, repeatable (e.g. --sbatch-arg=--partition=cpu "
+                     "--sbatch-arg=--cpus-per-task=4 with --threads 4)");
+      app.add_option("--only-stage", a->only_stage,
+                     "Run the one stage KIND/KEY of the plan (its inputs complete); what a Slurm job runs");
       return [a] { return run(*a); };
     }};
 

@@ -32,6 +32,21 @@ struct RunOptions {
   double max_seconds = 0;  // stop (resumably) after this wall time; 0: none
   bool show_progress = true;
   const std::atomic<bool>* stop = nullptr;  // set by SIGINT: stop at the next checkpoint
+
+  /// Where stages run. local: one after the other in this process. slurm: each stage to run
+  /// becomes an sbatch job (`lde experiment … --only-stage KIND/KEY`) depending (afterok) on the
+  /// jobs of its inputs, plus a last job that writes the tables; the call returns once all are
+  /// submitted. OUT must be a directory every node sees.
+  enum class Executor { local, slurm } executor = Executor::local;
+  struct Slurm {
+    std::string sbatch = "sbatch";        // the command (a path, or a wrapper)
+    std::vector<std::string> args;        // passed to every sbatch call (--partition, --time, ...)
+    std::filesystem::path lde;            // the lde binary the jobs run (empty: this process's)
+    std::string device;                   // --device for the jobs (empty: cpu)
+  } slurm;
+  /// "KIND/KEY": run this one stage of the plan, whose inputs must be complete (a Slurm job's
+  /// command); writes no tables.
+  std::string only_stage;
 };
 
 struct PlannedStage {
@@ -44,6 +59,7 @@ struct PlannedStage {
 
 struct RunSummary {
   std::vector<PlannedStage> plan;
+  std::vector<std::pair<std::string, std::string>> jobs;  // slurm: "kind/key" (or "report") → job id
   int ran = 0;             // stages computed by this call
   bool complete = false;   // every stage done and the outputs written from all of them
   std::string stopped;     // why it stopped early ("time box", "interrupted"), empty otherwise
