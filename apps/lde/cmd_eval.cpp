@@ -114,28 +114,10 @@ int run(const EvalArgs& a) {
   opt.score_threshold = a.score_threshold;
   lde::eval::validate(opt);
   lde::eval::EvalResult result;
+  lde::eval::LabelQualityResult quality;
   if (a.labels) {
-    // Label quality (paper Table II): every label counts (or those with score >= threshold).
-    result.n_frames = frames.size();
-    result.score_threshold = a.score_threshold;
-    result.overall = lde::eval::label_quality(frames, {0.3, 0.5}, a.score_threshold);
-    const std::size_t counted =
-        result.overall.thresholds.empty() ? result.overall.n_detections : result.overall.thresholds.front().n_counted;
-    std::printf("label quality over %zu frames: %zu labels%s, %zu ground-truth objects\n", result.n_frames,
-                result.overall.n_detections,
-                a.score_threshold
-                    ? fmt::format(", {} of them with score >= {:g}", counted, *a.score_threshold).c_str()
-                    : "",
-                result.overall.n_gt);
-    for (const auto& t : result.overall.thresholds) {
-      auto pct = [](const std::optional<double>& v) {
-        return v ? fmt::format("{:6.2f}", 100.0 * *v) : std::string("   n/a");
-      };
-      std::printf("  IoU %.1f: recall %s  precision %s  (%zu true positives)\n", t.iou_threshold,
-                  pct(t.recall).c_str(), pct(t.precision).c_str(), t.tp);
-    }
-    std::printf("recall, precision in %%; matching as AP's (docs/evaluation.md)%s\n",
-                stats.scored ? ", highest score first" : ", labels in file order (no scores)");
+    quality = lde::eval::evaluate_labels(frames, a.score_threshold, stats.scored);
+    std::fputs(lde::eval::format_label_quality(quality).c_str(), stdout);
   } else {
     result = lde::eval::evaluate(frames, opt);
     std::fputs(lde::eval::format_table(result).c_str(), stdout);
@@ -164,21 +146,7 @@ int run(const EvalArgs& a) {
         range ? ordered_json(lde::cli::range_to_json(*range)) : ordered_json(nullptr);
     protocol["predictions_outside_range"] =
         range ? "dropped (centre outside bev_range)" : "kept (no range known)";
-    ordered_json j;
-    if (a.labels) {
-      protocol["label_quality"] = stats.scored ? "labels ranked by score" : "labels in file order (no scores)";
-      j["format"] = "lde-label-quality";
-      j["version"] = 1;
-      j["protocol"] = protocol;
-      j["frames"] = result.n_frames;
-      j["score_threshold"] = a.score_threshold ? ordered_json(*a.score_threshold) : ordered_json(nullptr);
-      const ordered_json metrics = lde::eval::metrics_to_json(result.overall);
-      for (const auto& [k, v] : metrics.items()) {
-        if (k.rfind("ap", 0) != 0) j[k] = v;  // no AP for a label set
-      }
-    } else {
-      j = lde::eval::to_json(result, protocol);
-    }
+    ordered_json j = a.labels ? lde::eval::to_json(quality, protocol) : lde::eval::to_json(result, protocol);
     j["inputs"] = {{"pred", pred_source},
                    {"gt", gt_source},
                    {"frames_without_predictions", stats.frames_without_predictions},

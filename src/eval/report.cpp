@@ -99,4 +99,47 @@ std::string format_table(const EvalResult& r) {
   return out;
 }
 
+LabelQualityResult evaluate_labels(std::span<const EvalFrame> frames, std::optional<double> score_threshold,
+                                   bool scored) {
+  LabelQualityResult r;
+  r.n_frames = frames.size();
+  r.score_threshold = score_threshold;
+  r.scored = scored;
+  r.overall = label_quality(frames, {0.3, 0.5}, score_threshold);
+  return r;
+}
+
+ordered_json to_json(const LabelQualityResult& r, const ordered_json& protocol) {
+  ordered_json p = protocol;
+  p["label_quality"] = r.scored ? "labels ranked by score" : "labels in file order (no scores)";
+  ordered_json j;
+  j["format"] = "lde-label-quality";
+  j["version"] = 1;
+  j["protocol"] = p;
+  j["frames"] = r.n_frames;
+  j["score_threshold"] = opt_value(r.score_threshold);
+  const ordered_json metrics = metrics_to_json(r.overall);
+  for (const auto& [k, v] : metrics.items()) {
+    if (k.rfind("ap", 0) != 0) j[k] = v;  // no AP for a label set
+  }
+  return j;
+}
+
+std::string format_label_quality(const LabelQualityResult& r) {
+  const std::size_t counted = r.overall.thresholds.empty() ? r.overall.n_detections : r.overall.thresholds.front().n_counted;
+  std::string s = fmt::format("label quality over {} frames: {} labels{}, {} ground-truth objects\n", r.n_frames,
+                              r.overall.n_detections,
+                              r.score_threshold ? fmt::format(", {} of them with score >= {:g}", counted, *r.score_threshold)
+                                                : std::string(),
+                              r.overall.n_gt);
+  auto pct = [](const std::optional<double>& v) { return v ? fmt::format("{:6.2f}", 100.0 * *v) : std::string("   n/a"); };
+  for (const auto& t : r.overall.thresholds) {
+    s += fmt::format("  IoU {:.1f}: recall {}  precision {}  ({} true positives)\n", t.iou_threshold, pct(t.recall),
+                     pct(t.precision), t.tp);
+  }
+  s += fmt::format("recall, precision in %; matching as AP's (docs/evaluation.md){}\n",
+                   r.scored ? ", highest score first" : ", labels in file order (no scores)");
+  return s;
+}
+
 }  // namespace lde::eval

@@ -43,5 +43,27 @@ TEST(Report, JsonKeysAndUndefinedValues) {
   EXPECT_EQ(threshold_key(0.25), "25");
 }
 
+TEST(Report, LabelQualityHasRecallAndPrecisionButNoAp) {
+  // Two labels, one on the GT, one false; no scores (a label set in file order).
+  EvalFrame f;
+  f.gt = {car(10, 0)};
+  f.detections = {car(10, 0), car(30, 5)};
+  const LabelQualityResult q = evaluate_labels(std::vector<EvalFrame>{f}, std::nullopt, false);
+  const auto j = to_json(q, {{"class", "vehicle"}});
+  EXPECT_EQ(j["format"], "lde-label-quality");
+  EXPECT_EQ(j["protocol"]["class"], "vehicle");
+  EXPECT_EQ(j["protocol"]["label_quality"], "labels in file order (no scores)");
+  EXPECT_EQ(j["frames"], 1);
+  EXPECT_TRUE(j["score_threshold"].is_null());
+  EXPECT_DOUBLE_EQ(j["recall50"].get<double>(), 1.0);
+  EXPECT_DOUBLE_EQ(j["precision30"].get<double>(), 0.5);
+  EXPECT_FALSE(j.contains("ap30"));
+  EXPECT_FALSE(j.contains("ap50"));
+  const std::string text = format_label_quality(q);
+  EXPECT_NE(text.find("2 labels, 1 ground-truth objects"), std::string::npos) << text;
+  EXPECT_NE(text.find("IoU 0.5: recall 100.00  precision  50.00"), std::string::npos) << text;
+  EXPECT_NE(text.find("file order"), std::string::npos) << text;
+}
+
 }  // namespace
 }  // namespace lde::eval

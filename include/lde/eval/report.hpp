@@ -2,6 +2,8 @@
 // Evaluation results as JSON (`lde eval --json`, results.json) and as a readable table.
 
 #include <nlohmann/json.hpp>
+#include <optional>
+#include <span>
 #include <string>
 
 #include "lde/eval/ap.hpp"
@@ -23,5 +25,25 @@ nlohmann::ordered_json to_json(const EvalResult& r, const nlohmann::ordered_json
 /// A fixed-width table: one row overall and one per band; AP, recall, precision in percent,
 /// "n/a" where undefined.
 std::string format_table(const EvalResult& r);
+
+/// The quality of a label set (paper Table II, `lde eval --labels`): recall and precision of
+/// every label (or those scored >= score_threshold), matched as AP's; no AP.
+struct LabelQualityResult {
+  std::size_t n_frames = 0;
+  std::optional<double> score_threshold;
+  bool scored = true;  // labels ranked by score; false: in file order (no scores)
+  Metrics overall;
+};
+[[nodiscard]] LabelQualityResult evaluate_labels(std::span<const EvalFrame> frames,
+                                                 std::optional<double> score_threshold = std::nullopt,
+                                                 bool scored = true);
+
+/// {"format": "lde-label-quality", "version": 1, "protocol": {..., "label_quality"}, "frames",
+///  "score_threshold", n_gt, n_detections, recall<t>, precision<t>, tp<t>, n_counted}
+/// (docs/formats.md); `protocol` is merged in.
+nlohmann::ordered_json to_json(const LabelQualityResult& r, const nlohmann::ordered_json& protocol = {});
+
+/// The terminal summary: counts, then recall and precision per IoU threshold.
+std::string format_label_quality(const LabelQualityResult& r);
 
 }  // namespace lde::eval
