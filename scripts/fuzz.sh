@@ -33,17 +33,8 @@ done
 ((${#harnesses[@]})) || harnesses=(pcd packet detections profile native opv2v dair v2xsim checkpoint)
 
 if ((build_it)); then
-bash "$root/scripts/setup.sh"
-# The fuzz build only: Debian's clang-14 and its runtime (libFuzzer, ASan, UBSan).
-missing=()
-for p in clang-14 libclang-rt-14-dev; do
-  [[ $(dpkg-query -W -f='${Status}' "$p" 2>/dev/null || true) == "install ok installed" ]] || missing+=("$p")
-done
-if ((${#missing[@]})); then
-  sudo_cmd=(); [[ $(id -u) -ne 0 ]] && sudo_cmd=(sudo)
-  "${sudo_cmd[@]}" apt-get update -qq
-  DEBIAN_FRONTEND=noninteractive "${sudo_cmd[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
-fi
+# The fuzz build also needs Debian's clang-14 and its runtime (libFuzzer, ASan, UBSan).
+bash "$root/scripts/setup.sh" clang-14 libclang-rt-14-dev
 
 cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
   -DCMAKE_CXX_COMPILER=clang++-14 -DLDE_BUILD_FUZZ=ON -DLDE_BUILD_TESTS=OFF >/dev/null

@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
-# Installs the Debian packages LDE builds and runs with. Idempotent: when every package is already
-# installed it only checks (dpkg-query) and returns in well under a second.
+# Installs the Debian packages LDE builds and runs with, plus any named as arguments (the fuzz build's
+# clang, the opt-in Slurm test's daemons). Idempotent: when every package is already installed it
+# only checks (dpkg-query) and returns in well under a second.
+#   scripts/setup.sh [EXTRA_PACKAGE...]
 set -euo pipefail
 
 packages=(
@@ -21,6 +23,7 @@ packages=(
   zlib1g-dev              # CRC-32 of the feature packets (comm)
   libgtest-dev libgmock-dev libbenchmark-dev
 )
+packages+=("$@")
 
 missing=()
 for p in "${packages[@]}"; do

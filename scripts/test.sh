@@ -23,15 +23,7 @@ if [[ ${1:-} == --sanitize ]]; then
 fi
 if [[ ${1:-} == --slurm ]]; then
   shift
-  missing=()
-  for p in slurmctld slurmd slurm-client munge; do
-    [[ $(dpkg-query -W -f='${Status}' "$p" 2>/dev/null || true) == "install ok installed" ]] || missing+=("$p")
-  done
-  if ((${#missing[@]})); then
-    sudo_cmd=(); [[ $(id -u) -ne 0 ]] && sudo_cmd=(sudo)
-    "${sudo_cmd[@]}" apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive "${sudo_cmd[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
-  fi
+  bash "$root/scripts/setup.sh" slurmctld slurmd slurm-client munge
   LDE_BUILD_DIR=${LDE_BUILD_DIR:-$root/build} bash "$root/scripts/build.sh" -DLDE_BUILD_TESTS=ON "$@"
   cd "${LDE_BUILD_DIR:-$root/build}"
   LDE_TEST_SLURM=1 ctest --output-on-failure --timeout 900 -R '^cli\.nn_slurm_real$'

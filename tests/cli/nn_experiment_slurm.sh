@@ -12,24 +12,7 @@ trap 'rm -rf "$T"' EXIT
 source "$here/lib/check.bash"
 fail=0
 
-cat > "$T/mini.yaml" <<'YAML'
-name: mini
-profile: tiny
-seeds: [0]
-source:
-  data: {preset: source, seed: 0, sequences: 2, frames: 2}
-  epochs: 10
-  setups: {setup2: 6}
-cp:
-  epochs: 10
-  stages: [{lr: 0.002, steps: 4}]
-domains:
-  v2xsim: {preset: v2xsim, seed: 0, sequences: 10, frames: 2}
-methods: [pretrained, st, lde, upper-bound]
-adapt: {epochs: 3, lr: 0.0001}
-tables: {ablation: false, budgets_ms: [], taus: []}
-bootstrap: {replicates: 50}
-YAML
+cp "$here/lib/mini_experiment.yaml" "$T/mini.yaml"
 check "local run" 0 "experiment mini done: 15 stages run" -- \
   "$lde" experiment --config "$T/mini.yaml" --out "$T/local" --threads 1
 

@@ -56,24 +56,7 @@ grep -q "is corrupt" "$T/out" || { echo "FAIL no corruption warning"; fail=1; }
 cmp -s "$T/results_first.json" "$T/tiny/results.json" || { echo "FAIL recomputed artefact changed results.json"; fail=1; }
 
 # --- kill -9 at a random moment, then resume: the same results.json ---------------------------------
-cat > "$T/mini.yaml" <<'YAML'
-name: mini
-profile: tiny
-seeds: [0]
-source:
-  data: {preset: source, seed: 0, sequences: 2, frames: 2}
-  epochs: 10
-  setups: {setup2: 6}
-cp:
-  epochs: 10
-  stages: [{lr: 0.002, steps: 4}]
-domains:
-  v2xsim: {preset: v2xsim, seed: 0, sequences: 10, frames: 2}
-methods: [pretrained, st, lde, upper-bound]
-adapt: {epochs: 3, lr: 0.0001}
-tables: {ablation: false, budgets_ms: [], taus: []}
-bootstrap: {replicates: 50}
-YAML
+cp "$here/lib/mini_experiment.yaml" "$T/mini.yaml"
 check "mini uninterrupted" 0 "experiment mini done" -- \
   "$lde" experiment --config "$T/mini.yaml" --out "$T/mini_a" --threads 1
 for round in 1 2; do
@@ -97,7 +80,7 @@ done
 
 # --- bad configs: named key and line, nothing done -------------------------------------------------
 sed 's/^adapt: {epochs: 3/adapt: {epoch: 3/' "$T/mini.yaml" > "$T/bad_key.yaml"
-check "unknown key" 2 "adapt.epoch.*unknown key.*line 14" -- \
+check "unknown key" 2 "adapt.epoch.*unknown key.*line 17" -- \
   "$lde" experiment --config "$T/bad_key.yaml" --out "$T/bad"
 sed 's/lr: 0.0001}/lr: -1}/' "$T/mini.yaml" > "$T/bad_value.yaml"
 check "bad value" 2 "adapt.lr.*must be > 0" -- "$lde" experiment --config "$T/bad_value.yaml" --out "$T/bad"
