@@ -1,8 +1,16 @@
 #include "lde/experiment/runner.hpp"
 
 #include <fmt/format.h>
+#include <fcntl.h>
+#include <sys/prctl.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <csignal>
 
 #include <algorithm>
+#include <cerrno>
+#include <cstring>
 #include <chrono>
 #include <cmath>
 #include <fstream>
@@ -72,13 +80,14 @@ class Store {
   fs::path dir(const std::string& kind, const std::string& key) const { return root_ / kind / key; }
 
   /// done.json exists and every file it lists has its size and checksum. A corrupt stage is
-  /// removed (so it is recomputed) with a warning.
+  /// removed (so it is recomputed) with a warning. Only a positive answer is remembered: a stage
+  /// that is not complete now may be completed by a worker process (--jobs, Slurm).
   bool complete(const std::string& kind, const std::string& key) {
     const std::string id = kind + "/" + key;
     if (auto it = verified_.find(id); it != verified_.end()) return it->second;
     const fs::path d = dir(kind, key);
     const fs::path done = d / "done.json";
-    if (!fs::exists(done)) return verified_[id] = false;
+    if (!fs::exists(done)) return false;
     std::string problem;
     try {
       const json j = read_json(done);
@@ -102,7 +111,7 @@ class Store {
       log().warn("cached {} is corrupt ({}): recomputing it", id, problem);
       std::error_code ec;
       fs::remove_all(d, ec);
-      return verified_[id] = false;
+      return false;
     }
     return verified_[id] = true;
   }
@@ -196,6 +205,9 @@ class Runner {
   RunSummary execute_one(const std::string& id);
   /// RunOptions::Executor::slurm: submits the stages to run as jobs; returns when submitted.
   RunSummary submit_slurm();
+  /// RunOptions::jobs > 1: the stages in worker processes, up to `jobs` at a time, each once its
+  /// inputs are complete.
+  RunSummary execute_parallel();
 
  private:
   // --- planning --------------------------------------------------------------------------------
@@ -241,6 +253,8 @@ class Runner {
 
   /// Runs stage `i` into its store directory and records it complete (Stopped propagates).
   void run_stage(Stage& s);
+  /// `lde experiment` with this run's config, store and options, for a worker or a Slurm job.
+  std::vector<std::string> worker_command(int threads) const;
   std::vector<PlannedStage> planned();
 
   // --- outputs ---------------------------------------------------------------------------------
@@ -385,6 +399,11 @@ int Runner::source_stage(const std::string& setup) {
     run_id.erase("steps");
     const fs::path work = store_.root() / "source-run" / digest(run_id) / "model.pt";
     const int data = source_data_;
+    // Inputs its options name by recipe, not by key: its data, and the setups planned before it
+    // that continue the same training run (they share `work`, so they must not run side by side).
+    s.deps.push_back(data);
+    for (const auto& [other, j] : setup_stage_)
+      if (stages_[j].shipped.empty() && stages_[j].kind == "source") s.deps.push_back(j);
     s.run = [this, data, steps, work](const fs::path& dir) -> std::vector<std::string> {
       std::error_code ec;
       if (fs::exists(work)) {
@@ -473,6 +492,7 @@ int Runner::cp_stage() {
       const int init_stage = previous >= 0 ? previous : source_stage(c_.cp.init_setup);
       if (cp_data_ < 0) cp_data_ = data_stage(c_.cp.data);
       const int data = cp_data_;
+      s.deps = {init_stage, data};  // named by recipe in its options, not by key
       s.run = [this, st, init_stage, data](const fs::path& dir) -> std::vector<std::string> {
         const fs::path out = dir / "cp.pt";
         nn::DetectorConfig config = profile_;
@@ -830,6 +850,128 @@ RunSummary Runner::execute_one(const std::string& id) {
   return summary;
 }
 
+/// Starts `argv` as a child process with stdout and stderr into `log` (truncated); its pid. The
+/// child is killed when this process dies (kill -9 included), so a rerun never finds a worker of
+/// the previous run still writing a stage.
+pid_t spawn_worker(const std::vector<std::string>& argv, const fs::path& log) {
+  std::vector<char*> args;
+  for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
+  args.push_back(nullptr);
+  const int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) throw IoError(log.string(), std::strerror(errno));
+  const pid_t parent = ::getpid();
+  const pid_t pid = ::fork();
+  if (pid == 0) {  // only async-signal-safe calls until exec
+    ::prctl(PR_SET_PDEATHSIG, SIGKILL);
+    if (::getppid() != parent) ::_exit(127);
+    ::dup2(fd, STDOUT_FILENO);
+    ::dup2(fd, STDERR_FILENO);
+    ::execv(args[0], args.data());
+    ::_exit(127);
+  }
+  ::close(fd);
+  if (pid < 0) throw IoError(argv[0], std::string("cannot start a worker: ") + std::strerror(errno));
+  return pid;
+}
+
+std::vector<std::string> Runner::worker_command(int threads) const {
+  const fs::path lde = o_.slurm.lde.empty() ? fs::read_symlink("/proc/self/exe") : o_.slurm.lde;
+  std::vector<std::string> argv = {lde.string(), "experiment", "--config", fs::absolute(c_.file).string(), "--out",
+                                   fs::absolute(o_.out).string(), "--threads", std::to_string(threads)};
+  if (!o_.models_dir.empty()) argv.insert(argv.end(), {"--models", fs::absolute(o_.models_dir).string()});
+  if (o_.retrain) argv.push_back("--retrain");
+  if (!o_.slurm.device.empty()) argv.insert(argv.end(), {"--device", o_.slurm.device});
+  return argv;
+}
+
+RunSummary Runner::execute_parallel() {
+  RunSummary summary;
+  summary.plan = planned();
+  std::printf("lde experiment %s: plan (%d worker processes)\n%s", c_.name.c_str(), o_.jobs,
+              format_plan(summary.plan).c_str());
+  std::fflush(stdout);
+  if (o_.dry_run) return summary;
+  fs::create_directories(store_.root());
+  const fs::path logs = fs::absolute(o_.out) / "logs";
+  fs::create_directories(logs);
+  const int threads = std::max(1, o_.threads / o_.jobs);
+  std::vector<int> todo;
+  std::vector<bool> done(stages_.size(), false);
+  for (std::size_t i = 0; i < stages_.size(); ++i) {
+    const std::string& st = summary.plan[i].state;
+    if (st == "cached" || st == "shipped") done[i] = true;
+    else todo.push_back(static_cast<int>(i));
+  }
+  const int total = static_cast<int>(todo.size());
+  // Longest estimated chain from each stage to the end (stages come after their inputs): among
+  // the ready stages the one heading the longest chain starts first, so the run does not end on
+  // one long chain started late.
+  std::vector<double> chain(stages_.size(), 0);
+  for (std::size_t i = stages_.size(); i-- > 0;) {
+    chain[i] += done[i] ? 0 : stages_[i].estimate_s;
+    for (int d : stages_[i].deps) chain[d] = std::max(chain[d], chain[i]);
+  }
+  std::map<pid_t, std::pair<int, std::chrono::steady_clock::time_point>> running;
+  std::string failure;
+  int started = 0;
+  while (!todo.empty() || !running.empty()) {
+    const bool stop = (o_.stop && o_.stop->load()) || (o_.max_seconds > 0 && elapsed() >= o_.max_seconds);
+    if (stop && summary.stopped.empty()) summary.stopped = o_.stop && o_.stop->load() ? "interrupted" : "time box";
+    while (failure.empty() && summary.stopped.empty() && static_cast<int>(running.size()) < o_.jobs) {
+      auto is_ready = [&](int i) {
+        return std::all_of(stages_[i].deps.begin(), stages_[i].deps.end(), [&](int d) { return done[d]; });
+      };
+      auto ready = todo.end();
+      for (auto t = todo.begin(); t != todo.end(); ++t)
+        if (is_ready(*t) && (ready == todo.end() || chain[*t] > chain[*ready])) ready = t;
+      if (ready == todo.end()) break;
+      const int i = *ready;
+      todo.erase(ready);
+      const Stage& s = stages_[i];
+      // A stage that will run alone (nothing else running or ready) gets every thread.
+      const bool alone = running.empty() && std::none_of(todo.begin(), todo.end(), is_ready);
+      std::vector<std::string> argv = worker_command(alone ? o_.threads : threads);
+      argv.insert(argv.end(), {"--only-stage", s.kind + "/" + s.key});
+      if (o_.max_seconds > 0) argv.insert(argv.end(), {"--max-minutes", fmt::format("{}", (o_.max_seconds - elapsed()) / 60)});
+      const fs::path log_file = logs / (s.kind + "-" + s.key + ".log");
+      const pid_t pid = spawn_worker(argv, log_file);
+      running[pid] = {i, std::chrono::steady_clock::now()};
+      log().info("stage {}/{} started: {} {} (estimate {}; log {})", ++started, total, s.kind, s.name,
+                 format_duration_s(s.estimate_s), log_file.string());
+    }
+    if (running.empty()) break;  // nothing runnable: stopped, failed, or (never) a cycle
+    int status = 0;
+    const pid_t pid = ::waitpid(-1, &status, 0);
+    if (pid < 0) {
+      if (errno == EINTR) continue;  // Ctrl-C: the workers got it too and stop at a checkpoint
+      throw IoError("waitpid", std::strerror(errno));
+    }
+    const auto it = running.find(pid);
+    if (it == running.end()) continue;
+    const auto [i, t0] = it->second;
+    running.erase(it);
+    const Stage& s = stages_[i];
+    const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (WIFEXITED(status) && WEXITSTATUS(status) == 0 && store_.complete(s.kind, s.key)) {
+      done[i] = true;
+      ++summary.ran;
+      log().info("stage finished: {} {} in {} ({} running, {} to start)", s.kind, s.name, format_duration_s(secs),
+                 running.size(), todo.size());
+    } else if (WIFEXITED(status) && (WEXITSTATUS(status) == 75 || WEXITSTATUS(status) == 130)) {
+      if (summary.stopped.empty()) summary.stopped = WEXITSTATUS(status) == 130 ? "interrupted" : "time box";
+    } else if (failure.empty()) {
+      failure = fmt::format("stage {} {} failed ({}); its output: {}", s.kind, s.name,
+                            WIFEXITED(status) ? fmt::format("exit {}", WEXITSTATUS(status))
+                                              : fmt::format("signal {}", WTERMSIG(status)),
+                            (logs / (s.kind + "-" + s.key + ".log")).string());
+    }
+  }
+  if (!failure.empty()) throw Error(failure);
+  summary.seconds = elapsed();
+  write_outputs(summary.stopped.empty(), summary);
+  return summary;
+}
+
 RunSummary Runner::submit_slurm() {
   RunSummary summary;
   summary.plan = planned();
@@ -840,12 +982,7 @@ RunSummary Runner::submit_slurm() {
   const fs::path jobs_dir = out / "slurm";
   fs::create_directories(jobs_dir);
   fs::create_directories(store_.root());
-  const fs::path lde = o_.slurm.lde.empty() ? fs::read_symlink("/proc/self/exe") : o_.slurm.lde;
-  std::vector<std::string> common = {lde.string(), "experiment", "--config", fs::absolute(c_.file).string(), "--out",
-                                     out.string(), "--threads", std::to_string(o_.threads)};
-  if (!o_.models_dir.empty()) common.insert(common.end(), {"--models", fs::absolute(o_.models_dir).string()});
-  if (o_.retrain) common.push_back("--retrain");
-  if (!o_.slurm.device.empty()) common.insert(common.end(), {"--device", o_.slurm.device});
+  const std::vector<std::string> common = worker_command(o_.threads);
 
   std::map<int, std::string> job_of;
   json jobs = json::object();
@@ -887,6 +1024,7 @@ RunSummary Runner::submit_slurm() {
 RunSummary Runner::execute() {
   if (!o_.only_stage.empty()) return execute_one(o_.only_stage);
   if (o_.executor == RunOptions::Executor::slurm) return submit_slurm();
+  if (o_.jobs > 1) return execute_parallel();
   RunSummary summary;
   summary.plan = planned();
   std::printf("lde experiment %s: plan\n%s", c_.name.c_str(), format_plan(summary.plan).c_str());

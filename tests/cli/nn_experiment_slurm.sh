@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# lde experiment --executor slurm (DESIGN §12) against a stand-in sbatch (lib/fake_sbatch.sh, which
+# lde experiment's executors besides the default: --jobs 2 (worker processes) gives the same
+# results.json as one by one; --executor slurm (DESIGN §12) against a stand-in sbatch (lib/fake_sbatch.sh, which
 # runs each job as it is submitted): one job per stage to run, each depending (afterok) on the jobs
 # of its inputs, a last job writing the tables; the results equal a local run's; submitting again
 # submits only the report; --only-stage refuses a stage whose inputs are missing. A real Slurm
@@ -15,6 +16,12 @@ fail=0
 cp "$here/lib/mini_experiment.yaml" "$T/mini.yaml"
 check "local run" 0 "experiment mini done: 15 stages run" -- \
   "$lde" experiment --config "$T/mini.yaml" --out "$T/local" --threads 1
+
+# The local executor with worker processes: two stages at a time, the same results.
+check "local, 2 workers" 0 "experiment mini done: 15 stages run" -- \
+  "$lde" experiment --config "$T/mini.yaml" --out "$T/jobs" --threads 2 --jobs 2
+cmp -s "$T/local/results.json" "$T/jobs/results.json" || { echo "FAIL results.json with --jobs 2 differs"; fail=1; }
+test "$(ls "$T/jobs/logs" | wc -l)" -eq 15 || { echo "FAIL expected one worker log per stage"; ls "$T/jobs/logs"; fail=1; }
 
 export FAKE_SBATCH_DIR="$T/sbatch"
 check "submitted" 0 "16 Slurm jobs submitted" -- \

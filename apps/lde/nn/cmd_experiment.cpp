@@ -29,6 +29,7 @@ struct ExperimentArgs {
   std::string sbatch = "sbatch";
   std::vector<std::string> sbatch_args;
   std::string only_stage;
+  int jobs = 1;
 };
 
 int run(const ExperimentArgs& a) {
@@ -47,6 +48,7 @@ int run(const ExperimentArgs& a) {
   o.slurm.args = a.sbatch_args;
   if (a.device != "cpu") o.slurm.device = a.device;
   o.only_stage = a.only_stage;
+  o.jobs = a.jobs;
   g_stop.store(false);
   o.stop = &g_stop;
   auto previous = std::signal(SIGINT, on_sigint);
@@ -119,6 +121,11 @@ lde::cli::Register reg{
                      "depending on its inputs' jobs, and a last job for the tables (OUT on a shared file system)")
           ->capture_default_str()
           ->check(CLI::IsMember({"local", "slurm"}));
+      app.add_option("--jobs", a->jobs,
+                     "Local executor: run up to N stages at a time in worker processes, each with "
+                     "threads/N LibTorch threads, as soon as their inputs are complete (1: one by one here)")
+          ->capture_default_str()
+          ->check(CLI::PositiveNumber);
       app.add_option("--sbatch", a->sbatch, "The sbatch command (--executor slurm)")->capture_default_str();
       app.add_option("--sbatch-arg", a->sbatch_args,
                      "An argument for every sbatch call, repeatable (e.g. --sbatch-arg=--partition=cpu "

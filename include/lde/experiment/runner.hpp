@@ -30,6 +30,11 @@ struct RunOptions {
   int threads = 0;        // LibTorch threads (0: all cores)
   torch::Device device = torch::kCPU;
   double max_seconds = 0;  // stop (resumably) after this wall time; 0: none
+  /// Local executor: stages at a time, each in a worker process (`lde experiment --only-stage`)
+  /// with threads / jobs LibTorch threads (all for a stage that starts alone), started once its
+  /// inputs are complete; its output goes
+  /// to OUT/logs/<kind>-<key>.log. 1: one after the other in this process.
+  int jobs = 1;
   bool show_progress = true;
   const std::atomic<bool>* stop = nullptr;  // set by SIGINT: stop at the next checkpoint
 
