@@ -1,8 +1,11 @@
 // PointPillars benchmarks: pillarization (points/s), inference (ms/frame: pillarize + forward +
 // decode + NMS) and a training step (ms/step, batch of the profile) for the quick and paper
 // profiles, on frames of the built-in `source` simulator (64-beam scans, ~65 k rays).
+// LDE_BENCH_THREADS=N: LibTorch threads; LDE_BENCH_OPS=1 (or =shapes): where the time goes, per
+// LibTorch operator (see OpProfile).
 #include <benchmark/benchmark.h>
 #include <dlfcn.h>
+#include <torch/csrc/autograd/profiler_legacy.h>
 
 #include <cmath>
 #include <cstdlib>
@@ -52,6 +55,95 @@ int set_bench_threads() {
   }
   return lde::nn::set_torch_threads(static_cast<int>(n));
 }
+
+/// $LDE_BENCH_OPS=1: each benchmark's timed loop runs under LibTorch's profiler, and the operators'
+/// time (self and total, ms per iteration, on the calling thread: forward, and backward, which
+/// LibTorch's engine runs on the caller for CPU tensors) is printed after it, the 25 largest by
+/// self time ($LDE_BENCH_OPS=shapes: per operator and input shapes). The profiler's own cost (a few
+/// µs per operator) is in the figures: use it to see where the time goes, not to time.
+class OpProfile {
+ public:
+  OpProfile() {
+    const char* e = std::getenv("LDE_BENCH_OPS");
+    if (e == nullptr || (std::string(e) != "1" && std::string(e) != "shapes")) return;
+    shapes_ = std::string(e) == "shapes";
+    guard_ = std::make_unique<torch::autograd::profiler::TLSLegacyProfilerGuard>(
+        torch::profiler::impl::ProfilerConfig(torch::profiler::impl::ProfilerState::CPU, shapes_),
+        [this](const torch::autograd::profiler::thread_event_lists& lists) { summarise(lists); });
+  }
+  /// Prints the table for `iterations` iterations of the loop.
+  void finish(benchmark::IterationCount iterations, const std::string& label) {
+    if (!guard_) return;
+    iterations_ = static_cast<double>(iterations);
+    label_ = label;
+    guard_.reset();
+  }
+
+ private:
+  struct Op {
+    double self_us = 0, total_us = 0;
+    std::int64_t calls = 0;
+  };
+  void summarise(const torch::autograd::profiler::thread_event_lists& lists) {
+    using Kind = torch::autograd::profiler::EventKind;
+    std::map<std::string, Op> ops;
+    for (const auto& list : lists) {
+      struct Open {
+        const torch::autograd::profiler::LegacyEvent* push;
+        double children_us;
+      };
+      std::vector<Open> stack;
+      for (const auto& ev : list) {
+        if (ev.kind() == Kind::PushRange) {
+          stack.push_back({&ev, 0.0});
+        } else if (ev.kind() == Kind::PopRange && !stack.empty()) {
+          const Open open = stack.back();
+          stack.pop_back();
+          const double us = open.push->cpuElapsedUs(ev);
+          std::string key = open.push->name();
+          if (shapes_) {
+            for (const auto& shape : open.push->shapes()) {
+              key += " [";
+              for (std::size_t d = 0; d < shape.size(); ++d) {
+                if (d > 0) key += ',';
+                key += std::to_string(shape[d]);
+              }
+              key += "]";
+            }
+          }
+          Op& op = ops[key];
+          op.self_us += us - open.children_us;
+          op.total_us += us;
+          ++op.calls;
+          if (!stack.empty()) stack.back().children_us += us;
+        }
+      }
+    }
+    std::vector<std::pair<std::string, Op>> sorted(ops.begin(), ops.end());
+    std::sort(sorted.begin(), sorted.end(),
+              [](const auto& a, const auto& b) { return a.second.self_us > b.second.self_us; });
+    double self_sum = 0;
+    for (const auto& [name, op] : sorted) self_sum += op.self_us;
+    const double n = std::max(iterations_, 1.0);
+    std::fprintf(stderr,
+                 "\n%s: operators, ms per iteration (%.0f iterations; self time sums to %.2f ms)\n",
+                 label_.c_str(), n, self_sum / n / 1000.0);
+    std::fprintf(stderr, "%-90s %10s %10s %8s\n", "operator", "self", "total", "calls");
+    for (std::size_t i = 0; i < sorted.size() && i < 25; ++i) {
+      const auto& [name, op] = sorted[i];
+      std::fprintf(stderr, "%-90.90s %10.3f %10.3f %8.1f\n", name.c_str(), op.self_us / n / 1000.0,
+                   op.total_us / n / 1000.0, static_cast<double>(op.calls) / n);
+    }
+    for (const auto& [name, op] : sorted) {  // the benchmark's own scopes (RECORD_USER_SCOPE)
+      if (name.rfind("step: ", 0) == 0)
+        std::fprintf(stderr, "%-90.90s %10s %10.3f\n", name.c_str(), "", op.total_us / n / 1000.0);
+    }
+  }
+  std::unique_ptr<torch::autograd::profiler::TLSLegacyProfilerGuard> guard_;
+  bool shapes_ = false;
+  double iterations_ = 0;
+  std::string label_;
+};
 
 lde::nn::DetectorConfig profile(int which) {
   return lde::nn::load_profile(which == 0 ? "quick" : "paper");
@@ -122,10 +214,13 @@ void BM_BackboneForward(benchmark::State& state) {
   const auto batch = lde::nn::collate(v);
   torch::NoGradGuard no_grad;
   const auto spatial = model->encoder()->spatial_features(batch);
+  OpProfile ops;
   for (auto _ : state) {
     auto out = model->dense_head->forward(model->backbone_2d->forward(spatial));
     benchmark::DoNotOptimize(out.cls.data_ptr<float>());
   }
+  ops.finish(state.iterations(), "BM_BackboneForward/" + std::to_string(state.range(0)));
+
   const double flop = forward_flop(c, grid, 0.0);
   state.counters["GFLOP/s"] = benchmark::Counter(flop * 1e-9 * static_cast<double>(state.iterations()),
                                                  benchmark::Counter::kIsRate);
@@ -156,10 +251,13 @@ void BM_Inference(benchmark::State& state) {
   lde::nn::Detector det{lde::nn::PointPillars(c)};
   const auto& cloud = sim_cloud(2);
   (void)det.detect(cloud, kRange);  // warm-up (anchors, allocator)
+  OpProfile ops;
   for (auto _ : state) {
     auto boxes = det.detect(cloud, kRange);
     benchmark::DoNotOptimize(boxes.data());
   }
+  ops.finish(state.iterations(), "BM_Inference/" + std::to_string(state.range(0)));
+
   state.SetItemsProcessed(state.iterations());  // frames/s
   const auto grid = lde::nn::pillar_grid(kRange, c);
   const double kept = static_cast<double>(lde::nn::pillarize(cloud, grid, c.pillar).num_points());
@@ -189,14 +287,27 @@ void BM_TrainStep(benchmark::State& state) {
   }
   const auto batch = lde::nn::collate(pillars);
   const auto tg = lde::nn::stack_targets(targets);
+  OpProfile ops;
   for (auto _ : state) {
     opt.zero_grad();
-    auto loss = lde::nn::detection_loss(model->forward(batch), tg, c.loss);
-    loss.total.backward();
-    torch::nn::utils::clip_grad_norm_(model->parameters(), c.train.grad_clip_norm);
-    opt.step();
+    lde::nn::LossBreakdown loss;
+    {
+      RECORD_USER_SCOPE("step: forward and loss");
+      loss = lde::nn::detection_loss(model->forward(batch), tg, c.loss);
+    }
+    {
+      RECORD_USER_SCOPE("step: backward");
+      loss.total.backward();
+    }
+    {
+      RECORD_USER_SCOPE("step: clip and Adam");
+      torch::nn::utils::clip_grad_norm_(model->parameters(), c.train.grad_clip_norm);
+      opt.step();
+    }
     benchmark::DoNotOptimize(loss.total.item<double>());
   }
+  ops.finish(state.iterations(), "BM_TrainStep/" + std::to_string(state.range(0)));
+
   state.SetItemsProcessed(state.iterations());  // steps/s
   // Training ≈ 3 forward passes (forward, gradients of the inputs and of the weights).
   double points = 0;
@@ -248,10 +359,13 @@ void BM_CpInference(benchmark::State& state) {
   lde::nn::FeatureSharing sharing(so, lde::comm::ChannelOptions{});
   const lde::nn::SharingHook hook = state.range(0) ? sharing.hook() : lde::nn::SharingHook{};
   (void)det.detect(frame, kRange, hook);  // warm-up
+  OpProfile ops;
   for (auto _ : state) {
     auto boxes = det.detect(frame, kRange, hook);
     benchmark::DoNotOptimize(boxes.data());
   }
+  ops.finish(state.iterations(), "BM_CpInference/" + std::to_string(state.range(0)));
+
   state.SetItemsProcessed(state.iterations());  // frames/s
   state.SetLabel(std::string("quick, 5 agents, ") + (state.range(0) ? "greedy T=300 ms" : "share all") +
                  ", ms/frame = 1000 / items_per_second");
@@ -266,7 +380,12 @@ BENCHMARK(BM_BackboneForward)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->Mi
 BENCHMARK(BM_Pillarize)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_TargetAssignment)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Inference)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->MinTime(2.0)->UseRealTime();
-BENCHMARK(BM_CpInference)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->MinTime(3.0);
+BENCHMARK(BM_CpInference)
+    ->Arg(0)
+    ->Arg(1)
+    ->Unit(benchmark::kMillisecond)
+    ->MinTime(3.0)
+    ->UseRealTime();
 BENCHMARK(BM_TrainStep)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->MinTime(3.0)->UseRealTime();
 
 // BENCHMARK_MAIN, after routing LibTorch's own output (glog, c10 warnings) into lde::log().
