@@ -4,6 +4,7 @@
 #include <limits>
 
 #include "lde/core/error.hpp"
+#include "lde/nn/tensor.hpp"
 
 namespace lde::nn {
 
@@ -40,8 +41,10 @@ AttentionFusionImpl::AttentionFusionImpl(std::int64_t channels, const FusionOpti
 }
 
 torch::Tensor AttentionFusionImpl::finish(const torch::Tensor& x0, const torch::Tensor& attended) {
-  auto y = x0 + out_proj(attended);
-  return y + ffn2(torch::relu(ffn1(norm2(y))));
+  auto y = x0 + linear(*out_proj, attended);
+  auto hidden = linear(*ffn1, norm2(y));
+  hidden = torch::GradMode::is_enabled() ? torch::relu(hidden) : hidden.relu_();  // fresh: in place
+  return y + linear(*ffn2, hidden);
 }
 
 torch::Tensor AttentionFusionImpl::forward(const torch::Tensor& features,
@@ -59,10 +62,13 @@ torch::Tensor AttentionFusionImpl::forward(const torch::Tensor& features,
   const auto L = H * W;
   const std::int64_t heads = options_.heads, d = C / heads;
 
-  const auto x = features.reshape({N, C, L}).permute({2, 0, 1});  // L×N×C (view)
+  // L×N×C with C innermost (a view of channels-last maps, which the gathers below read by rows;
+  // maps in another layout, e.g. decoded from the sharing packets, are converted once).
+  const auto x =
+      features.contiguous(torch::MemoryFormat::ChannelsLast).reshape({N, C, L}).permute({2, 0, 1});
   const auto x0 = x.select(1, 0);                                   // L×C
   // The learner-alone path everywhere: softmax over the single key is 1.
-  auto attended = v_proj(norm1(x0));  // L×C
+  auto attended = linear(*v_proj, norm1(x0));  // L×C
 
   auto pres = present.to(features.device()).reshape({N, L}).t();  // L×N
   if (N > 1) {
@@ -80,9 +86,9 @@ torch::Tensor AttentionFusionImpl::forward(const torch::Tensor& features,
       const auto xm = torch::where(mask.unsqueeze(2), x.index_select(0, idx),
                                    torch::zeros({}, features.options()));  // M×N×C
       const auto hm = norm1(xm);
-      const auto q = q_proj(hm.select(1, 0)).view({M, 1, heads, d});
-      const auto k = k_proj(hm).view({M, N, heads, d});
-      const auto v = v_proj(hm).view({M, N, heads, d});
+      const auto q = linear(*q_proj, hm.select(1, 0)).view({M, 1, heads, d});
+      const auto k = linear(*k_proj, hm).view({M, N, heads, d});
+      const auto v = linear(*v_proj, hm).view({M, N, heads, d});
       auto logits = (q * k).sum(3) / std::sqrt(static_cast<double>(d));  // M×N×heads
       logits = logits.masked_fill(mask.logical_not().unsqueeze(2),
                                   -std::numeric_limits<float>::infinity());
@@ -99,8 +105,10 @@ torch::Tensor AttentionFusionImpl::single(const torch::Tensor& features) {
   TORCH_CHECK(features.dim() == 4 && features.size(1) == channels_,
               "fusion.single: features must be B×", channels_, "×H×W, got ", features.sizes());
   const auto B = features.size(0), C = channels_, H = features.size(2), W = features.size(3);
-  const auto x = features.reshape({B, C, H * W}).transpose(1, 2);  // B×L×C
-  const auto fused = finish(x, v_proj(norm1(x)));
+  const auto x = features.contiguous(torch::MemoryFormat::ChannelsLast)
+                     .reshape({B, C, H * W})
+                     .transpose(1, 2);  // B×L×C, rows contiguous
+  const auto fused = finish(x, linear(*v_proj, norm1(x)));
   return fused.transpose(1, 2).reshape({B, C, H, W});
 }
 
