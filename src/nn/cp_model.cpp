@@ -90,7 +90,6 @@ std::vector<AgentMaps> CooperativeModelImpl::encode_pillars(
     torch::NoGradGuard no_grad;
     D = utility(F.detach());  // T×H'×W'
   }
-  const auto C = F.size(1);
   std::vector<AgentMaps> out;
   std::int64_t offset = 0;
   for (std::size_t fi = 0; fi < poses.size(); ++fi) {
@@ -108,18 +107,17 @@ std::vector<AgentMaps> CooperativeModelImpl::encode_pillars(
       if (with_utility) m.utility = D.slice(0, offset, offset + 1);
     } else {
       // The learner's own maps stay as they are; the others are warped, features and utility
-      // together (one sampling grid).
-      auto others = Ff.slice(0, 1);
-      if (with_utility) {
-        others = torch::cat({others, D.slice(0, offset + 1, offset + n).unsqueeze(1)}, 1);
-      }
+      // apart (a C+1-channel map would take the features out of channels-last, the layout the
+      // backbone gives and the fusion reads).
       const std::span<const Eigen::Isometry3d> others_poses(T_learner_from_agent.data() + 1,
                                                              static_cast<std::size_t>(n - 1));
-      const ProjectedBev p = project_to_learner(others, others_poses, out_grid);
-      m.features = torch::cat({Ff.slice(0, 0, 1), p.values.slice(1, 0, C)}, 0);
+      const ProjectedBev p = project_to_learner(Ff.slice(0, 1), others_poses, out_grid);
+      m.features = torch::cat({Ff.slice(0, 0, 1), p.values}, 0);
       m.valid = torch::cat({valid0, p.valid}, 0);
       if (with_utility) {
-        m.utility = torch::cat({D.slice(0, offset, offset + 1), p.values.select(1, C).detach()}, 0)
+        const ProjectedBev u = project_to_learner(D.slice(0, offset + 1, offset + n).unsqueeze(1),
+                                                  others_poses, out_grid);
+        m.utility = torch::cat({D.slice(0, offset, offset + 1), u.values.select(1, 0).detach()}, 0)
                         .clamp(0.0, 1.0);
       }
     }

@@ -1,5 +1,6 @@
 #include "lde/nn/projection.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 #include "lde/core/box.hpp"
@@ -48,6 +49,115 @@ torch::Tensor bev_warp_theta(const BevGrid& grid, const Eigen::Isometry3d& T_lea
   return theta;
 }
 
+namespace {
+
+/// Bilinear sampling with precomputed taps, on channels-last CPU float32 maps: output cell o of
+/// map n is Σ_k weight[n,o,k] · input[n, index[n,o,k], :] over the 4 corners (index −1: outside,
+/// weight 0). A whole C-vector per tap, so the C innermost floats are read and written
+/// contiguously (grid_sample's CPU kernel walks the cells per channel, with strided gathers on
+/// channels-last maps). Backward sends each output gradient back along the same taps.
+class TapSample : public torch::autograd::Function<TapSample> {
+ public:
+  static torch::Tensor forward(torch::autograd::AutogradContext* ctx, const torch::Tensor& maps,
+                               const torch::Tensor& index, const torch::Tensor& weight) {
+    const auto in = maps.contiguous(torch::MemoryFormat::ChannelsLast);
+    const std::int64_t n = in.size(0), c = in.size(1), hw = in.size(2) * in.size(3);
+    auto out = torch::empty(in.sizes(), in.options(), torch::MemoryFormat::ChannelsLast);
+    const float* src = in.data_ptr<float>();
+    float* dst = out.data_ptr<float>();
+    const std::int64_t* ix = index.data_ptr<std::int64_t>();
+    const float* wt = weight.data_ptr<float>();
+    at::parallel_for(0, n * hw, 512, [&](std::int64_t b, std::int64_t e) {
+      for (std::int64_t o = b; o < e; ++o) {
+        const std::int64_t m = o / hw;
+        float* y = dst + o * c;
+        std::fill(y, y + c, 0.0f);
+        for (int k = 0; k < 4; ++k) {
+          const std::int64_t i = ix[4 * o + k];
+          if (i < 0) continue;
+          const float w = wt[4 * o + k];
+          const float* x = src + (m * hw + i) * c;
+          for (std::int64_t ch = 0; ch < c; ++ch) y[ch] += w * x[ch];
+        }
+      }
+    });
+    ctx->save_for_backward({index, weight});
+    ctx->saved_data["sizes"] = in.sizes();
+    return out;
+  }
+
+  static torch::autograd::variable_list backward(torch::autograd::AutogradContext* ctx,
+                                                 torch::autograd::variable_list grads) {
+    const auto saved = ctx->get_saved_variables();
+    const auto& index = saved[0];
+    const auto& weight = saved[1];
+    const auto sizes = ctx->saved_data["sizes"].toIntVector();
+    const auto g = grads[0].contiguous(torch::MemoryFormat::ChannelsLast);
+    const std::int64_t n = sizes[0], c = sizes[1], hw = sizes[2] * sizes[3];
+    auto gx = torch::empty(sizes, g.options(), torch::MemoryFormat::ChannelsLast).zero_();
+    const float* gs = g.data_ptr<float>();
+    float* dst = gx.data_ptr<float>();
+    const std::int64_t* ix = index.data_ptr<std::int64_t>();
+    const float* wt = weight.data_ptr<float>();
+    // Taps of different output cells share input cells: one map per task, no two writers.
+    at::parallel_for(0, n, 1, [&](std::int64_t b, std::int64_t e) {
+      for (std::int64_t m = b; m < e; ++m) {
+        for (std::int64_t o = m * hw; o < (m + 1) * hw; ++o) {
+          const float* gy = gs + o * c;
+          for (int k = 0; k < 4; ++k) {
+            const std::int64_t i = ix[4 * o + k];
+            if (i < 0) continue;
+            const float w = wt[4 * o + k];
+            float* x = dst + (m * hw + i) * c;
+            for (std::int64_t ch = 0; ch < c; ++ch) x[ch] += w * gy[ch];
+          }
+        }
+      }
+    });
+    return {gx, torch::Tensor(), torch::Tensor()};
+  }
+};
+
+/// grid_sample's bilinear taps (align_corners = false, zeros outside) of a float64 N×H×W×2
+/// sampling grid over maps of H×W cells, as (N·H·W)×4 source cells (row-major j·W + k; −1 outside)
+/// and weights; cells where `valid` is false get none (their output is exactly 0).
+std::pair<torch::Tensor, torch::Tensor> bilinear_taps(const torch::Tensor& sampling,
+                                                      const torch::Tensor& valid, std::int64_t H,
+                                                      std::int64_t W) {
+  const auto g = sampling.contiguous();
+  const auto v = valid.contiguous();
+  const std::int64_t cells = g.numel() / 2;
+  auto index = torch::empty({cells, 4}, torch::kInt64);
+  auto weight = torch::empty({cells, 4}, torch::kFloat32);
+  const double* gs = g.data_ptr<double>();
+  const bool* vs = v.data_ptr<bool>();
+  std::int64_t* is = index.data_ptr<std::int64_t>();
+  float* ws = weight.data_ptr<float>();
+  for (std::int64_t o = 0; o < cells; ++o) {
+    std::int64_t* i = is + 4 * o;
+    float* w = ws + 4 * o;
+    std::fill(i, i + 4, std::int64_t{-1});
+    std::fill(w, w + 4, 0.0f);
+    if (!vs[o]) continue;
+    // Unnormalise as grid_sample does (align_corners = false): u = -1 is the left edge of cell 0.
+    const double x = ((gs[2 * o] + 1.0) * static_cast<double>(W) - 1.0) / 2.0;
+    const double y = ((gs[2 * o + 1] + 1.0) * static_cast<double>(H) - 1.0) / 2.0;
+    const double x0 = std::floor(x), y0 = std::floor(y);
+    const double fx = x - x0, fy = y - y0;
+    const double wts[4] = {(1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy};
+    for (int k = 0; k < 4; ++k) {
+      const std::int64_t cx = static_cast<std::int64_t>(x0) + (k & 1);
+      const std::int64_t cy = static_cast<std::int64_t>(y0) + (k >> 1);
+      if (cx < 0 || cx >= W || cy < 0 || cy >= H) continue;
+      i[k] = cy * W + cx;
+      w[k] = static_cast<float>(wts[k]);
+    }
+  }
+  return {index, weight};
+}
+
+}  // namespace
+
 ProjectedBev project_to_learner(const torch::Tensor& maps,
                                 std::span<const Eigen::Isometry3d> T_learner_from_agent,
                                 const BevGrid& grid) {
@@ -71,6 +181,11 @@ ProjectedBev project_to_learner(const torch::Tensor& maps,
   const auto sampling = torch::nn::functional::affine_grid(
       torch::stack(thetas), {n, maps.size(1), grid.H, grid.W}, /*align_corners=*/false);
   const auto valid = (sampling.abs() <= 1.0).all(/*dim=*/3);
+  if (maps.device().is_cpu()) {
+    // Channels-last in and out (the backbone's layout, and the fusion's: C innermost per cell).
+    const auto [index, weight] = bilinear_taps(sampling, valid, grid.H, grid.W);
+    return {TapSample::apply(maps, index, weight), valid};
+  }
   namespace F = torch::nn::functional;
   auto values = F::grid_sample(maps, sampling.to(maps.dtype()).to(maps.device()),
                                F::GridSampleFuncOptions()

@@ -219,6 +219,40 @@ TEST(Projection, GradientsFlowBackToTheAgentMap) {
   EXPECT_GT(x.grad().abs().sum().item<float>(), 0.0f);
 }
 
+TEST(Projection, CpuTapsEqualGridSampleInValuesAndGradients) {
+  // The CPU path (bilinear taps on channels-last maps) against affine_grid + grid_sample, the
+  // path other devices take: values within float rounding, the same zeros outside, the same
+  // gradient with respect to the maps, on three agents with general poses and channels-last input.
+  const auto g = wide_grid();
+  const auto x0 =
+      torch::cat({ramp(5, g.H, g.W), ramp(5, g.H, g.W).flip(2), ramp(5, g.H, g.W).flip(3)});
+  const std::vector<Eigen::Isometry3d> poses{pose2d(0.3, 0.7, 0.5), pose2d(-1.1, 0.2, -2.0),
+                                             pose2d(2.5, -0.4, 3.0)};
+  auto x = x0.contiguous(torch::MemoryFormat::ChannelsLast).requires_grad_(true);
+  const auto p = lde::nn::project_to_learner(x, poses, g);
+  EXPECT_TRUE(p.values.is_contiguous(torch::MemoryFormat::ChannelsLast));
+  auto xr = x0.clone().requires_grad_(true);
+  std::vector<torch::Tensor> thetas;
+  for (const auto& T : poses) thetas.push_back(lde::nn::bev_warp_theta(g, T));
+  const auto sampling =
+      torch::nn::functional::affine_grid(torch::stack(thetas), {3, 5, g.H, g.W}, false);
+  namespace F = torch::nn::functional;
+  const auto ref = F::grid_sample(xr, sampling.to(torch::kFloat32),
+                                  F::GridSampleFuncOptions()
+                                      .mode(torch::kBilinear)
+                                      .padding_mode(torch::kZeros)
+                                      .align_corners(false)) *
+                   p.valid.unsqueeze(1).to(torch::kFloat32);
+  EXPECT_GT(ref.abs().max().item<float>(), 0.5f);
+  EXPECT_LT((p.values - ref).abs().max().item<float>(), 1e-5f);
+  EXPECT_TRUE(torch::equal(p.values.eq(0), ref.eq(0)));
+  const auto r = torch::rand_like(ref);
+  (p.values * r).sum().backward();
+  (ref * r).sum().backward();
+  EXPECT_GT(xr.grad().abs().max().item<float>(), 0.1f);
+  EXPECT_LT((x.grad() - xr.grad()).abs().max().item<float>(), 1e-5f);
+}
+
 TEST(Projection, BadShapesAndGridsAreRejected) {
   const auto g = square_grid();
   const std::vector<Eigen::Isometry3d> one{Eigen::Isometry3d::Identity()};

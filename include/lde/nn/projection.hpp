@@ -5,8 +5,8 @@
 // BevRange and shape as the learner's, but in its own sensor frame. To fuse, each map is warped
 // into the learner's grid with the rigid 2-D part (x, y, yaw) of
 //   T_learner_from_agent = T_world_from_learner⁻¹ · T_world_from_agent,
-// using affine_grid + grid_sample (bilinear, zeros outside). Roll, pitch and z are ignored: BEV
-// maps are upright.
+// with affine_grid + grid_sample's bilinear sampling (zeros outside; on the CPU the same taps run
+// as a channels-last kernel of our own). Roll, pitch and z are ignored: BEV maps are upright.
 //
 // Grid convention (DESIGN §3, lde::nn::BevGrid): H×W cells of res metres from (x_min, y_min); row j
 // along y, column k along x; cell (j, k) has centre (x_min + (k+½)·res, y_min + (j+½)·res).
@@ -48,7 +48,9 @@ struct ProjectedBev {
 
 /// Warps `maps` (N×C×H×W float32, map i on agent i's own grid `grid`) into the learner's grid:
 /// bilinear, zeros outside. `T_learner_from_agent` has one pose per map. Shapes are checked
-/// (TORCH_CHECK). Differentiable with respect to `maps`.
+/// (TORCH_CHECK). Differentiable with respect to `maps`. On the CPU the values come channels-last
+/// (grid_sample's sums with float64 taps, so within ~1e-6 of it); on other devices from
+/// grid_sample, in its layout.
 [[nodiscard]] ProjectedBev project_to_learner(const torch::Tensor& maps,
                                               std::span<const Eigen::Isometry3d> T_learner_from_agent,
                                               const BevGrid& grid);
