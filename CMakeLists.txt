@@ -129,6 +129,11 @@ if(LDE_WITH_TORCH)
   add_library(lde::nn ALIAS lde_nn)
   target_link_libraries(lde_nn PUBLIC lde_core ${TORCH_LIBRARIES} PRIVATE yaml-cpp)
   target_compile_options(lde_nn PRIVATE ${LDE_WARNINGS})
+  # ATen's at::parallel_for is inline and runs in parallel only where _OPENMP is defined (its
+  # ParallelOpenMP.h; Debian's LibTorch is built with OpenMP, AT_PARALLEL_OPENMP): without
+  # -fopenmp our own kernels (the PFN's segment max) ran on one thread. Same libgomp as LibTorch's.
+  find_package(OpenMP REQUIRED COMPONENTS CXX)
+  target_link_libraries(lde_nn PRIVATE OpenMP::OpenMP_CXX)
   target_precompile_headers(lde_nn PUBLIC ${CMAKE_SOURCE_DIR}/include/lde/nn/torch_pch.hpp)
   # The profiles of the source tree, for a build folder outside it (src/nn/config.cpp only, so
   # that the other torch files keep their flags and their ccache entries).

@@ -7,6 +7,7 @@
 
 #include "lde/core/error.hpp"
 #include "lde/nn/batchnorm.hpp"
+#include "lde/nn/tensor.hpp"
 
 namespace lde::nn {
 
@@ -85,6 +86,43 @@ torch::Tensor segment_offsets(const torch::Tensor& point_pillar, std::int64_t nu
   return offsets;
 }
 
+/// Max over the contiguous row segments [offsets[p], offsets[p+1]) of f(x_ik, k), for an N×C
+/// float32 CPU tensor x: P×C maxima (0 for empty segments) and, for each, the first row that
+/// holds it (−1 for empty segments).
+template <class F>
+std::pair<torch::Tensor, torch::Tensor> segment_max(const torch::Tensor& x,
+                                                    const torch::Tensor& offsets, F f) {
+  const std::int64_t c = x.size(1), p = offsets.size(0) - 1;
+  auto out = torch::zeros({p, c}, x.options());
+  auto arg = torch::full({p, c}, -1, torch::TensorOptions().dtype(torch::kInt64));
+  const float* xs = x.data_ptr<float>();
+  const std::int64_t* o = offsets.data_ptr<std::int64_t>();
+  float* os = out.data_ptr<float>();
+  std::int64_t* as = arg.data_ptr<std::int64_t>();
+  at::parallel_for(0, p, 256, [&](std::int64_t b, std::int64_t e) {
+    for (std::int64_t s = b; s < e; ++s) {
+      if (o[s] == o[s + 1]) continue;
+      float* m = os + s * c;
+      std::int64_t* a = as + s * c;
+      for (std::int64_t k = 0; k < c; ++k) {
+        m[k] = f(xs[o[s] * c + k], k);
+        a[k] = o[s];
+      }
+      for (std::int64_t i = o[s] + 1; i < o[s + 1]; ++i) {
+        const float* r = xs + i * c;
+        for (std::int64_t k = 0; k < c; ++k) {
+          const float v = f(r[k], k);
+          if (v > m[k]) {
+            m[k] = v;
+            a[k] = i;
+          }
+        }
+      }
+    }
+  });
+  return {out, arg};
+}
+
 /// Max over contiguous row segments of an N×C float32 CPU tensor: P×C (0 for empty segments).
 /// Backward sends each output's gradient to the first row that holds the max (scatter_reduce's
 /// "amax" splits it among exact ties instead; ties of positive values need duplicate points).
@@ -93,33 +131,9 @@ class SegmentMax : public torch::autograd::Function<SegmentMax> {
   static torch::Tensor forward(torch::autograd::AutogradContext* ctx, const torch::Tensor& x_in,
                                const torch::Tensor& offsets) {
     const auto x = x_in.contiguous();
-    const std::int64_t n = x.size(0), c = x.size(1), p = offsets.size(0) - 1;
-    auto out = torch::zeros({p, c}, x.options());
-    auto arg = torch::full({p, c}, -1, torch::TensorOptions().dtype(torch::kInt64));
-    const float* xs = x.data_ptr<float>();
-    const std::int64_t* o = offsets.data_ptr<std::int64_t>();
-    float* os = out.data_ptr<float>();
-    std::int64_t* as = arg.data_ptr<std::int64_t>();
-    at::parallel_for(0, p, 256, [&](std::int64_t b, std::int64_t e) {
-      for (std::int64_t s = b; s < e; ++s) {
-        if (o[s] == o[s + 1]) continue;
-        float* m = os + s * c;
-        std::int64_t* a = as + s * c;
-        std::copy(xs + o[s] * c, xs + (o[s] + 1) * c, m);
-        std::fill(a, a + c, o[s]);
-        for (std::int64_t i = o[s] + 1; i < o[s + 1]; ++i) {
-          const float* r = xs + i * c;
-          for (std::int64_t k = 0; k < c; ++k) {
-            if (r[k] > m[k]) {
-              m[k] = r[k];
-              a[k] = i;
-            }
-          }
-        }
-      }
-    });
+    auto [out, arg] = segment_max(x, offsets, [](float v, std::int64_t) { return v; });
     ctx->save_for_backward({arg});
-    ctx->saved_data["n"] = n;
+    ctx->saved_data["n"] = x.size(0);
     return out;
   }
 
@@ -146,6 +160,175 @@ class SegmentMax : public torch::autograd::Function<SegmentMax> {
   }
 };
 
+/// The PFN's BatchNorm, ReLU and max per pillar in one pass over the points (CPU float32, points
+/// sorted by pillar): pillar (p, c) = max over p's rows i of relu(γ_c·(y_ic − μ_c)·σ_c⁻¹ + β_c),
+/// with μ, σ² the batch's (train mode, biased σ² for the normalisation, the running statistics
+/// updated as BatchNorm1d does) or the running ones (eval). The max's first row holds the
+/// gradient, as SegmentMax; ReLU passes it where the activation is positive. Since the pillar
+/// max keeps one row per (pillar, channel), the output gradient is sparse over the points, and
+/// BN's backward sums run over those rows only:
+///   dβ_c = Σ_i s_ic,  dγ_c = Σ_i s_ic·x̂_ic,  dy_ic = γ_c·σ_c⁻¹·(s_ic − dβ_c/N − x̂_ic·dγ_c/N)
+/// (train; eval: dy = γ·σ⁻¹·s). Replaces three passes over N×C each way (BN, ReLU, max) and
+/// their N×C intermediates.
+class BnReluSegmentMax : public torch::autograd::Function<BnReluSegmentMax> {
+ public:
+  /// `batch_stats`: normalise by the batch (and, where `running_mean` is defined, update the
+  /// running statistics with `factor`); else by the running statistics.
+  static torch::Tensor forward(torch::autograd::AutogradContext* ctx, const torch::Tensor& y_in,
+                               const torch::Tensor& weight, const torch::Tensor& bias,
+                               const torch::Tensor& offsets, const torch::Tensor& running_mean,
+                               const torch::Tensor& running_var, bool batch_stats, double factor,
+                               double eps) {
+    const auto y = y_in.contiguous();
+    const std::int64_t n = y.size(0), c = y.size(1);
+    const float* ys = y.data_ptr<float>();
+    // Per-channel mean and inverse standard deviation, in double.
+    std::vector<double> mean(static_cast<std::size_t>(c)), invstd(static_cast<std::size_t>(c));
+    if (batch_stats) {
+      // Σ(y − y₀) and Σ(y − y₀)² in double over fixed chunks of rows (shifted by the first row
+      // against cancellation), combined in chunk order: the same sums for any thread count.
+      // (torch::var_mean over dim 0 of N×C took 5× longer here.)
+      constexpr std::int64_t kChunk = 4096;
+      const std::int64_t chunks = (n + kChunk - 1) / kChunk;
+      std::vector<double> part(static_cast<std::size_t>(chunks * 2 * c), 0.0);
+      at::parallel_for(0, chunks, 1, [&](std::int64_t b, std::int64_t e) {
+        for (std::int64_t q = b; q < e; ++q) {
+          double* s1 = part.data() + q * 2 * c;
+          double* s2 = s1 + c;
+          for (std::int64_t i = q * kChunk; i < std::min(n, (q + 1) * kChunk); ++i) {
+            for (std::int64_t k = 0; k < c; ++k) {
+              const double d = static_cast<double>(ys[i * c + k]) - ys[k];
+              s1[k] += d;
+              s2[k] += d * d;
+            }
+          }
+        }
+      });
+      std::vector<double> s1(static_cast<std::size_t>(c), 0.0),
+          s2(static_cast<std::size_t>(c), 0.0);
+      for (std::int64_t q = 0; q < chunks; ++q) {
+        for (std::int64_t k = 0; k < c; ++k) {
+          s1[k] += part[q * 2 * c + k];
+          s2[k] += part[q * 2 * c + c + k];
+        }
+      }
+      float* rm = running_mean.defined() ? running_mean.data_ptr<float>() : nullptr;
+      float* rv = running_mean.defined() ? running_var.data_ptr<float>() : nullptr;
+      for (std::int64_t k = 0; k < c; ++k) {
+        const double shifted_mean = s1[k] / static_cast<double>(n);
+        mean[k] = ys[k] + shifted_mean;
+        const double var =
+            std::max(s2[k] / static_cast<double>(n) - shifted_mean * shifted_mean, 0.0);
+        invstd[k] = 1.0 / std::sqrt(var + eps);
+        if (rm != nullptr) {
+          rm[k] = static_cast<float>((1 - factor) * rm[k] + factor * mean[k]);
+          rv[k] = static_cast<float>((1 - factor) * rv[k] +
+                                     factor * var * n / static_cast<double>(n - 1));
+        }
+      }
+    } else {
+      const auto rm = running_mean.accessor<float, 1>();
+      const auto rv = running_var.accessor<float, 1>();
+      for (std::int64_t k = 0; k < c; ++k) {
+        mean[k] = rm[k];
+        invstd[k] = 1.0 / std::sqrt(static_cast<double>(rv[k]) + eps);
+      }
+    }
+    // y·scale + shift per channel, in float as the kernels that this replaces.
+    std::vector<float> scale(static_cast<std::size_t>(c)), shift(static_cast<std::size_t>(c));
+    const auto w = weight.defined() ? weight.contiguous() : torch::ones({c});
+    const auto bb = bias.defined() ? bias.contiguous() : torch::zeros({c});
+    for (std::int64_t k = 0; k < c; ++k) {
+      const double g = w.data_ptr<float>()[k];
+      const double b = bb.data_ptr<float>()[k];
+      scale[k] = static_cast<float>(g * invstd[k]);
+      shift[k] = static_cast<float>(b - mean[k] * g * invstd[k]);
+    }
+    auto [out, arg] = segment_max(y, offsets, [&](float v, std::int64_t k) {
+      return std::max(v * scale[k] + shift[k], 0.0f);
+    });
+    // Where the max is 0 (every activation of the pillar ≤ 0), ReLU passes no gradient.
+    arg.masked_fill_(out.le(0), -1);
+    ctx->save_for_backward({y, arg, weight});
+    ctx->saved_data["mean"] = torch::tensor(mean, torch::kFloat64);
+    ctx->saved_data["invstd"] = torch::tensor(invstd, torch::kFloat64);
+    ctx->saved_data["batch_stats"] = batch_stats;
+    return out;
+  }
+
+  static torch::autograd::variable_list backward(torch::autograd::AutogradContext* ctx,
+                                                 torch::autograd::variable_list grads) {
+    const auto saved = ctx->get_saved_variables();
+    const auto &y = saved[0], &arg = saved[1], &weight = saved[2];
+    const auto mean_t = ctx->saved_data["mean"].toTensor(),
+               invstd_t = ctx->saved_data["invstd"].toTensor();
+    const bool batch_stats = ctx->saved_data["batch_stats"].toBool();
+    const double* mean = mean_t.data_ptr<double>();
+    const double* invstd = invstd_t.data_ptr<double>();
+    const auto g = grads[0].contiguous();
+    const std::int64_t n = y.size(0), c = y.size(1), p = arg.size(0);
+    const float* ys = y.data_ptr<float>();
+    const float* gs = g.data_ptr<float>();
+    const std::int64_t* as = arg.data_ptr<std::int64_t>();
+    // The sparse output gradient's sums, over the rows that hold a max.
+    std::vector<double> dbeta(static_cast<std::size_t>(c), 0.0),
+        dgamma(static_cast<std::size_t>(c), 0.0);
+    for (std::int64_t s = 0; s < p; ++s) {
+      for (std::int64_t k = 0; k < c; ++k) {
+        const std::int64_t i = as[s * c + k];
+        if (i < 0) continue;
+        const double gv = gs[s * c + k];
+        dbeta[k] += gv;
+        dgamma[k] += gv * (ys[i * c + k] - mean[k]) * invstd[k];
+      }
+    }
+    std::vector<float> gamma(static_cast<std::size_t>(c), 1.0f);
+    if (weight.defined()) {
+      const auto w = weight.contiguous();
+      std::copy(w.data_ptr<float>(), w.data_ptr<float>() + c, gamma.begin());
+    }
+    // dy = a·s + b + (y − μ)·d per channel (train; eval: b = d = 0).
+    std::vector<float> a(static_cast<std::size_t>(c)), b0(static_cast<std::size_t>(c)),
+        d(static_cast<std::size_t>(c)), mu(static_cast<std::size_t>(c));
+    for (std::int64_t k = 0; k < c; ++k) {
+      const double gi = gamma[k] * invstd[k];
+      a[k] = static_cast<float>(gi);
+      b0[k] = batch_stats ? static_cast<float>(-gi * dbeta[k] / static_cast<double>(n)) : 0.0f;
+      d[k] = batch_stats ? static_cast<float>(-gi * dgamma[k] / static_cast<double>(n) * invstd[k])
+                         : 0.0f;
+      mu[k] = static_cast<float>(mean[k]);
+    }
+    auto dy = torch::empty({n, c}, y.options());
+    float* dys = dy.data_ptr<float>();
+    at::parallel_for(0, n, 2048, [&](std::int64_t b, std::int64_t e) {
+      for (std::int64_t i = b; i < e; ++i) {
+        for (std::int64_t k = 0; k < c; ++k)
+          dys[i * c + k] = b0[k] + (ys[i * c + k] - mu[k]) * d[k];
+      }
+    });
+    for (std::int64_t s = 0; s < p; ++s) {
+      for (std::int64_t k = 0; k < c; ++k) {
+        const std::int64_t i = as[s * c + k];
+        if (i >= 0) dys[i * c + k] += a[k] * gs[s * c + k];
+      }
+    }
+    torch::Tensor dw, db;
+    if (weight.defined()) {
+      dw = torch::tensor(dgamma, torch::kFloat64).to(torch::kFloat32);
+      db = torch::tensor(dbeta, torch::kFloat64).to(torch::kFloat32);
+    }
+    return {dy,
+            dw,
+            db,
+            torch::Tensor(),
+            torch::Tensor(),
+            torch::Tensor(),
+            torch::Tensor(),
+            torch::Tensor(),
+            torch::Tensor()};
+  }
+};
+
 }  // namespace
 
 torch::Tensor PFNLayerImpl::forward(const torch::Tensor& points, const torch::Tensor& point_pillar,
@@ -157,7 +340,26 @@ torch::Tensor PFNLayerImpl::forward(const torch::Tensor& points, const torch::Te
     return torch::zeros({num_pillars, c}, points.options());
   }
   // Only the real points go through Linear/BN/ReLU (no padded slots); contiguous N×C.
-  auto x = torch::relu(batch_norm(*norm, linear(points)));
+  const auto y = nn::linear(*linear, points);
+  if (y.device() == torch::kCPU && y.scalar_type() == torch::kFloat32 && !batch_norm_synced()) {
+    // BN, ReLU and the max in one pass (points come grouped by pillar), BatchNorm1d's semantics.
+    const auto& o = norm->options;
+    const bool batch_stats = is_training() || !o.track_running_stats();
+    if (const auto offsets = segment_offsets(point_pillar, num_pillars);
+        offsets.defined() && (!batch_stats || y.size(0) > 1)) {
+      const bool running = o.track_running_stats() && norm->running_mean.defined();
+      double factor = o.momentum() ? *o.momentum() : 0.0;
+      if (is_training() && running && norm->num_batches_tracked.defined()) {
+        norm->num_batches_tracked += 1;
+        if (!o.momentum()) factor = 1.0 / norm->num_batches_tracked.item<double>();
+      }
+      return BnReluSegmentMax::apply(
+          y, o.affine() ? norm->weight : torch::Tensor(), o.affine() ? norm->bias : torch::Tensor(),
+          offsets, running ? norm->running_mean : torch::Tensor(),
+          running ? norm->running_var : torch::Tensor(), batch_stats, factor, o.eps());
+    }
+  }
+  auto x = torch::relu(batch_norm(*norm, y));
   if (x.device() == torch::kCPU && x.scalar_type() == torch::kFloat32) {
     // Points come grouped by pillar: a max over contiguous segments, no scatter.
     if (const auto offsets = segment_offsets(point_pillar, num_pillars); offsets.defined()) {
@@ -243,9 +445,14 @@ namespace {
 
 /// One layer of a block or deblock that has no faster form here (BN, ReLU, or a Conv(Transpose)2d
 /// of another kind).
-torch::Tensor run_layer(torch::nn::Module& m, const torch::Tensor& x) {
+torch::Tensor run_layer(torch::nn::Module& m, torch::Tensor x) {
   if (auto* bn = m.as<torch::nn::BatchNorm2dImpl>()) return batch_norm(*bn, x);
-  if (auto* relu = m.as<torch::nn::ReLUImpl>()) return relu->forward(x);
+  if (auto* relu = m.as<torch::nn::ReLUImpl>()) {
+    // Without autograd, in place: x is always the previous layer's fresh output (a block starts
+    // with a convolution), and a new buffer costs a pass over memory that is not yet mapped.
+    if (!torch::GradMode::is_enabled()) return x.relu_();
+    return relu->forward(x);
+  }
   if (auto* conv = m.as<torch::nn::Conv2dImpl>()) return conv->forward(x);
   if (auto* deconv = m.as<torch::nn::ConvTranspose2dImpl>()) return deconv->forward(x);
   if (auto* zp = m.as<torch::nn::ZeroPad2dImpl>()) return zp->forward(x);

@@ -11,6 +11,7 @@
 
 #include "lde/core/error.hpp"
 #include "lde/core/iou.hpp"
+#include "lde/nn/batchnorm.hpp"
 #include "lde/nn/config.hpp"
 #include "lde/nn/pillars.hpp"
 #include "lde/nn/pointpillars.hpp"
@@ -445,6 +446,71 @@ TEST(Modules, PfnSegmentMaxEqualsScatterReduce) {
   }
   const auto shuffled = torch::tensor({0, 3, 0, 1, 3, 0, 4, 6, 4, 4, 4}, torch::kInt64);
   EXPECT_TRUE(torch::allclose(pfn->forward(pts, shuffled, P), reference(shuffled)));
+}
+
+TEST(Modules, PfnFusedPassEqualsTheModulesOneByOne) {
+  // The PFN's one-pass BN + ReLU + max (sorted points, CPU) against Linear, BatchNorm1d, ReLU and
+  // scatter_reduce run one by one on a copy of the layer: outputs, the running statistics
+  // (momentum and cumulative), num_batches_tracked, and the gradients of the Linear weight and
+  // of BN's γ and β, in train and eval mode; 3 000 points, so the Linear runs on its fast path.
+  torch::manual_seed(6);
+  const std::int64_t P = 400, C = 16;
+  std::vector<std::int64_t> rows;
+  for (std::int64_t p = 0; p < P; ++p) {
+    if (p % 7 == 3) continue;  // some pillars without points
+    for (std::int64_t k = 0; k < 1 + (p * 13) % 15; ++k) rows.push_back(p);
+  }
+  const auto idx = torch::tensor(rows, torch::kInt64);
+  const auto pts = torch::randn({idx.size(0), lde::nn::kPointFeatures}) * 3 + 1;
+  ASSERT_GT(pts.size(0), 2000);
+  for (bool cumulative : {false, true}) {
+    lde::nn::PFNLayer fast(lde::nn::kPointFeatures, C), ref(lde::nn::kPointFeatures, C);
+    {
+      torch::NoGradGuard ng;
+      fast->norm->weight.uniform_(-1.5, 1.5);  // negative γ too
+      fast->norm->bias.uniform_(-0.5, 0.5);
+      fast->norm->running_mean.uniform_(-0.5, 0.5);
+      fast->norm->running_var.uniform_(0.5, 2.0);
+      for (const auto& item : fast->named_parameters())
+        ref->named_parameters()[item.key()].copy_(item.value());
+      for (const auto& item : fast->named_buffers())
+        ref->named_buffers()[item.key()].copy_(item.value());
+    }
+    if (cumulative) {
+      lde::nn::reset_batchnorm_to_cumulative(*fast);
+      lde::nn::reset_batchnorm_to_cumulative(*ref);
+    }
+    auto reference = [&] {
+      auto x = torch::relu(ref->norm(ref->linear(pts)));
+      return torch::zeros({P, C}).scatter_reduce(0, idx.unsqueeze(1).expand({x.size(0), C}), x,
+                                                 "amax", /*include_self=*/false);
+    };
+    for (bool train : {true, true, false}) {
+      SCOPED_TRACE(std::string(cumulative ? "cumulative, " : "momentum, ") +
+                   (train ? "train" : "eval"));
+      fast->train(train);
+      ref->train(train);
+      const auto a = fast->forward(pts, idx, P);
+      const auto b = reference();
+      EXPECT_LT((a - b).abs().max().item<double>(), 1e-4);
+      EXPECT_GT(b.abs().max().item<double>(), 0.5);
+      EXPECT_TRUE(torch::allclose(fast->norm->running_mean, ref->norm->running_mean, 1e-5, 1e-6));
+      EXPECT_TRUE(torch::allclose(fast->norm->running_var, ref->norm->running_var, 1e-5, 1e-6));
+      EXPECT_EQ(fast->norm->num_batches_tracked.item<std::int64_t>(),
+                ref->norm->num_batches_tracked.item<std::int64_t>());
+      const auto r = torch::rand({P, C});
+      const auto ga = torch::autograd::grad(
+          {(a * r).sum()}, {fast->linear->weight, fast->norm->weight, fast->norm->bias});
+      const auto gb = torch::autograd::grad(
+          {(b * r).sum()}, {ref->linear->weight, ref->norm->weight, ref->norm->bias});
+      for (std::size_t k = 0; k < ga.size(); ++k) {
+        SCOPED_TRACE(k);
+        EXPECT_GT(gb[k].abs().max().item<double>(), 1e-2);
+        EXPECT_LT((ga[k] - gb[k]).abs().max().item<double>(),
+                  1e-4 * (1 + gb[k].abs().max().item<double>()));
+      }
+    }
+  }
 }
 
 // ---------------------------------------------------------------------------------------------
