@@ -8,15 +8,20 @@
 
 #include <chrono>
 #include <cmath>
+#include <condition_variable>
 #include <cstdint>
+#include <deque>
 #include <filesystem>
 #include <functional>
 #include <future>
+#include <memory>
+#include <mutex>
 #include <numeric>
 #include <optional>
 #include <random>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <torch/torch.h>
@@ -151,6 +156,62 @@ inline void restore_optimizer(torch::optim::Adam& opt, const TrainRunOptions& o,
   state.lr = lr;
 }
 
+/// The thread that prepares the batches, one for the whole run, running what it is given in
+/// order. With a fresh thread per batch (std::async, before), the first parallel ATen operator
+/// on each new thread re-initialised LibTorch's thread settings (at::init_num_threads →
+/// at::set_num_threads, which destroys and re-creates LibTorch's pthreadpool) and started a new
+/// OpenMP team for it: `lde train --profile quick` took 30 % more CPU and made 7 % fewer steps/s.
+template <class Batch>
+class BatchLoader {
+ public:
+  BatchLoader() : thread_([this] { run(); }) {}
+  BatchLoader(const BatchLoader&) = delete;
+  BatchLoader& operator=(const BatchLoader&) = delete;
+  /// Runs what is still queued, then stops.
+  ~BatchLoader() {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      done_ = true;
+    }
+    wake_.notify_one();
+    thread_.join();
+  }
+
+  /// `prepare` runs on the loader thread after everything submitted before it; its result (or
+  /// exception) arrives through the future.
+  std::future<Batch> submit(std::function<Batch()> prepare) {
+    std::packaged_task<Batch()> task(std::move(prepare));
+    auto result = task.get_future();
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      queue_.push_back(std::move(task));
+    }
+    wake_.notify_one();
+    return result;
+  }
+
+ private:
+  void run() {
+    for (;;) {
+      std::packaged_task<Batch()> task;
+      {
+        std::unique_lock<std::mutex> lock(mutex_);
+        wake_.wait(lock, [this] { return done_ || !queue_.empty(); });
+        if (queue_.empty()) return;
+        task = std::move(queue_.front());
+        queue_.pop_front();
+      }
+      task();
+    }
+  }
+
+  std::mutex mutex_;
+  std::condition_variable wake_;
+  std::deque<std::packaged_task<Batch()>> queue_;
+  bool done_ = false;
+  std::thread thread_;  // last: it starts once the members above exist
+};
+
 /// What differs between the trainers.
 template <class Batch>
 struct LoopSpec {
@@ -231,21 +292,27 @@ TrainResult run_loop(const LoopSpec<Batch>& spec, torch::optim::Adam& optimizer,
   // SyncBN: the training forwards of this thread normalise over all ranks' batches.
   std::optional<SyncBatchNormScope> sync_bn;
   if (o.distributed && o.sync_batchnorm) sync_bn.emplace(*o.distributed);
+  BatchLoader<Batch> loader;
   for (std::int64_t epoch = state.epoch; epoch < o.epochs; ++epoch) {
     if (o.on_epoch_begin) o.on_epoch_begin(EpochEvent{epoch, state.step, state.step_in_epoch, model});
     const std::string epoch_rng = rng_to_string(rng);
-    const EpochPlan plan = shard_plan(plan_epoch(n, rng), o.distributed);
+    // Shared with the loader's tasks: one still queued when an exception leaves this epoch runs
+    // before the loader stops, after the epoch's locals are gone.
+    const auto plan =
+        std::make_shared<const EpochPlan>(shard_plan(plan_epoch(n, rng), o.distributed));
     const std::int64_t first = state.step_in_epoch;
-    auto prepare = [&spec, &plan](std::int64_t s) { return spec.prepare(s, plan); };
+    auto prepare = [&spec, &plan, &loader](std::int64_t s) {
+      return loader.submit([&spec, plan, s] { return spec.prepare(s, *plan); });
+    };
 
     double epoch_loss = 0;
     std::int64_t epoch_steps = 0;
     std::future<Batch> next;
-    if (first < steps_per_epoch) next = std::async(std::launch::async, prepare, first);
+    if (first < steps_per_epoch) next = prepare(first);
     for (std::int64_t s = first; s < steps_per_epoch; ++s) {
       Batch batch = next.get();
       // The loader prepares the next batch while this step runs.
-      if (s + 1 < steps_per_epoch) next = std::async(std::launch::async, prepare, s + 1);
+      if (s + 1 < steps_per_epoch) next = prepare(s + 1);
       if (spec.on_batch) spec.on_batch(batch);
 
       optimizer.zero_grad();

@@ -8,6 +8,9 @@
 #include <fstream>
 #include <numbers>
 #include <random>
+#include <stdexcept>
+#include <thread>
+#include <vector>
 
 #include <zlib.h>
 
@@ -18,6 +21,7 @@
 #include "lde/nn/detector.hpp"
 #include "lde/nn/tensor.hpp"
 #include "lde/nn/train.hpp"
+#include "../../src/nn/train_loop.hpp"
 
 namespace {
 
@@ -612,6 +616,42 @@ TEST(Checkpoint, DamagedStorageSizeOrMemoIndexWithValidCrcAreDataErrorsNotCrashe
   EXPECT_NE(what.find("memo index 1409286504"), std::string::npos) << what;
   EXPECT_NO_THROW((void)lde::nn::load_checkpoint(dir / "good.pt"));
   fs::remove_all(dir);
+}
+
+// The training loop's loader: one thread for the whole run (a fresh thread per batch re-created
+// LibTorch's thread pools every step), tasks in submission order, exceptions through the future,
+// and what is queued when it goes out of scope still runs.
+TEST(TrainLoop, LoaderRunsEveryBatchInOrderOnOneThread) {
+  std::vector<std::thread::id> ran_on;
+  std::vector<int> order;
+  {
+    lde::nn::detail::BatchLoader<int> loader;
+    std::vector<std::future<int>> results;
+    for (int i = 0; i < 6; ++i) {
+      results.push_back(loader.submit([&, i] {
+        ran_on.push_back(std::this_thread::get_id());
+        order.push_back(i);
+        return i * i;
+      }));
+    }
+    for (int i = 0; i < 6; ++i) EXPECT_EQ(results[static_cast<std::size_t>(i)].get(), i * i);
+    auto failing = loader.submit([]() -> int { throw std::runtime_error("bad frame"); });
+    EXPECT_THROW(failing.get(), std::runtime_error);
+    // Queued but never waited for: runs before the loader stops.
+    for (int i = 6; i < 9; ++i) {
+      (void)loader.submit([&, i] {
+        ran_on.push_back(std::this_thread::get_id());
+        order.push_back(i);
+        return i;
+      });
+    }
+  }
+  ASSERT_EQ(order.size(), 9u);
+  for (int i = 0; i < 9; ++i) EXPECT_EQ(order[static_cast<std::size_t>(i)], i);
+  for (const auto& id : ran_on) {
+    EXPECT_EQ(id, ran_on.front());
+    EXPECT_NE(id, std::this_thread::get_id());
+  }
 }
 
 }  // namespace
