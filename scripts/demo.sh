@@ -18,8 +18,9 @@ minutes=${LDE_DEMO_MINUTES:-0}
 jobs=${LDE_DEMO_JOBS:-$(nproc)}  # stages side by side, one LibTorch thread each (docs/experiments.md)
 
 # LibTorch's OpenMP threads spin between parallel regions unless told to wait passively: on 2
-# cores spinning competes with the data loader and pillarization threads (measured: CP inference
-# 10 %, CP training 7 % faster with passive; docs/results.md).
+# cores spinning competes with the data loader and pillarization threads (measured before issue
+# 17: CP inference 10 %, CP training 7 % faster with passive; re-measured after it: within ±3 % on
+# single commands, this demo 3 min 44 s vs 3 min 59 s — never slower; docs/results.md).
 export OMP_WAIT_POLICY=${OMP_WAIT_POLICY:-passive}
 
 bash "$root/scripts/setup.sh"
