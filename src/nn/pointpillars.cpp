@@ -341,12 +341,15 @@ torch::Tensor PFNLayerImpl::forward(const torch::Tensor& points, const torch::Te
   }
   // Only the real points go through Linear/BN/ReLU (no padded slots); contiguous N×C.
   const auto y = nn::linear(*linear, points);
-  if (y.device() == torch::kCPU && y.scalar_type() == torch::kFloat32 && !batch_norm_synced()) {
-    // BN, ReLU and the max in one pass (points come grouped by pillar), BatchNorm1d's semantics.
+  // On the CPU, points come grouped by pillar: a max over contiguous segments, no scatter.
+  const auto offsets = y.device() == torch::kCPU && y.scalar_type() == torch::kFloat32
+                           ? segment_offsets(point_pillar, num_pillars)
+                           : torch::Tensor();
+  if (offsets.defined() && !batch_norm_synced()) {
+    // BN, ReLU and the max in one pass, BatchNorm1d's semantics.
     const auto& o = norm->options;
     const bool batch_stats = is_training() || !o.track_running_stats();
-    if (const auto offsets = segment_offsets(point_pillar, num_pillars);
-        offsets.defined() && (!batch_stats || y.size(0) > 1)) {
+    if (!batch_stats || y.size(0) > 1) {
       const bool running = o.track_running_stats() && norm->running_mean.defined();
       double factor = o.momentum() ? *o.momentum() : 0.0;
       if (is_training() && running && norm->num_batches_tracked.defined()) {
@@ -360,12 +363,7 @@ torch::Tensor PFNLayerImpl::forward(const torch::Tensor& points, const torch::Te
     }
   }
   auto x = torch::relu(batch_norm(*norm, y));
-  if (x.device() == torch::kCPU && x.scalar_type() == torch::kFloat32) {
-    // Points come grouped by pillar: a max over contiguous segments, no scatter.
-    if (const auto offsets = segment_offsets(point_pillar, num_pillars); offsets.defined()) {
-      return SegmentMax::apply(x, offsets);
-    }
-  }
+  if (offsets.defined()) return SegmentMax::apply(x, offsets);
   auto out = torch::zeros({num_pillars, c}, points.options());
   auto index = point_pillar.unsqueeze(1).expand({x.size(0), c});
   // ReLU output >= 0 and every pillar has a point, so include_self=false over zeros is exact.
