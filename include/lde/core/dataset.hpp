@@ -18,10 +18,7 @@ struct DatasetInfo {
 
 /// The split names (DESIGN §5: 8:1:1 by sequence). `train` is the paper's *adaptation* split on
 /// the target domains ("adaptation" is accepted as its alias), and the pretraining split on source.
-inline const std::vector<std::string>& standard_splits() {
-  static const std::vector<std::string> kSplits{"train", "val", "test"};
-  return kSplits;
-}
+const std::vector<std::string>& standard_splits();
 
 /// A source of frames: the simulator, the native format on disk, or a real-dataset reader.
 /// Frames are indexed 0..size()-1; `split` lists the indices of one split in order.
