@@ -16,6 +16,13 @@ std::vector<std::size_t> Dataset::split(const std::string& name) const {
   return split_indices(name == "adaptation" ? std::string("train") : name);
 }
 
+std::vector<std::size_t> split_indices(const Dataset& dataset, const std::string& split,
+                                       std::size_t limit) {
+  std::vector<std::size_t> idx = dataset.split(split);
+  if (limit > 0 && idx.size() > limit) idx.resize(limit);
+  return idx;
+}
+
 std::vector<std::string> split_of_sequences(std::size_t n) {
   std::vector<std::string> out(n, "train");
   if (n < 3) {

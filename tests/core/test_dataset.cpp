@@ -43,6 +43,19 @@ TEST(Dataset, AdaptationIsTheTrainSplit) {
   EXPECT_THROW((void)ds.split("holdout"), lde::UsageError);
 }
 
+TEST(SplitIndices, CutsToTheFirstLimitFrames) {
+  const StubDataset ds;
+  using lde::core::split_indices;
+  EXPECT_EQ(split_indices(ds, "train", /*limit=*/0), (Indices{0, 2, 3, 5}));  // 0: all
+  EXPECT_EQ(split_indices(ds, "train", /*limit=*/3), (Indices{0, 2, 3}));
+  EXPECT_EQ(split_indices(ds, "train", /*limit=*/4), (Indices{0, 2, 3, 5}));  // exactly met
+  EXPECT_EQ(split_indices(ds, "adaptation", /*limit=*/9), (Indices{0, 2, 3, 5}));
+  EXPECT_EQ(split_indices(ds, "all", /*limit=*/2), (Indices{0, 1}));
+  EXPECT_EQ(split_indices(ds, "test", /*limit=*/1), (Indices{6}));
+  EXPECT_TRUE(split_indices(ds, "val", /*limit=*/5).empty());  // empty is not an error here
+  EXPECT_THROW((void)split_indices(ds, "holdout", /*limit=*/1), lde::UsageError);
+}
+
 TEST(Dataset, StandardSplits) {
   EXPECT_EQ(lde::core::standard_splits(), (std::vector<std::string>{"train", "val", "test"}));
 }

@@ -41,6 +41,12 @@ class Dataset {
   virtual std::vector<std::size_t> split_indices(const std::string& name) const = 0;
 };
 
+/// The frame indices of `split` (as Dataset::split: "all", "adaptation" = "train"), only the first
+/// `limit` of them when `limit` > 0 (`--limit N`). May be empty: whether that is an error is the
+/// caller's to say. Throws UsageError for an unknown split name.
+[[nodiscard]] std::vector<std::size_t> split_indices(const Dataset& dataset,
+                                                     const std::string& split, std::size_t limit);
+
 /// Assigns sequences to train/val/test 8:1:1 deterministically, by the sequence order given
 /// (every 10 consecutive sequences: 8 train, 1 val, 1 test; fewer than 3 sequences: all train,
 /// with at least one in test when there are 2).
