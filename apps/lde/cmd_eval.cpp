@@ -81,8 +81,7 @@ int run(const EvalArgs& a) {
     opt.visible_to = lde::eval::visible_to_from_string(a.visible_to);
     opt.range = dataset->info().bev_range;
     range = opt.range;
-    indices = dataset->split(a.split);
-    if (a.limit > 0 && indices.size() > a.limit) indices.resize(a.limit);
+    indices = lde::core::split_indices(*dataset, a.split, a.limit);
     gt_source = a.data + " (split " + a.split + ")";
     gt = lde::cli::ground_truth_set(*dataset, indices, opt, {{"data", a.data}, {"split", a.split}});
     gt_protocol["source"] = a.data;

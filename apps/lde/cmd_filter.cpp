@@ -49,8 +49,7 @@ int run(FilterArgs& a) {
   lde::data::OpenOptions open;
   open.format = a.format;
   const auto dataset = lde::data::open_dataset(a.data, open);
-  std::vector<std::size_t> indices = dataset->split(a.split);
-  if (a.limit > 0 && indices.size() > a.limit) indices.resize(a.limit);
+  const std::vector<std::size_t> indices = lde::core::split_indices(*dataset, a.split, a.limit);
   lde::log().info("lde filter: {} frames of labels from {} against {} frames of {} split {}, to {}",
                   labels.frames.size(), a.labels, indices.size(), a.data, a.split, a.out);
 

@@ -42,8 +42,7 @@ lde::cli::Register reg{
         opt.min_points = a->min_points;
         opt.visible_to = lde::eval::visible_to_from_string(a->visible_to);
         opt.range = dataset->info().bev_range;
-        auto indices = dataset->split(a->split);
-        if (a->limit > 0 && indices.size() > a->limit) indices.resize(a->limit);
+        const auto indices = lde::core::split_indices(*dataset, a->split, a->limit);
         const auto set = lde::cli::ground_truth_set(
             *dataset, indices, opt,
             {{"data", a->data}, {"split", a->split}, {"domain", dataset->info().domain}});

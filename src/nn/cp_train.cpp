@@ -137,8 +137,7 @@ TrainResult train_cp(const core::Dataset& dataset, const std::string& split,
   CpTrainOptions options = options_in;
   options.ground_truth.range = dataset.info().bev_range;
   validate(options);
-  std::vector<std::size_t> indices = dataset.split(split);
-  if (options.limit > 0 && indices.size() > options.limit) indices.resize(options.limit);
+  const std::vector<std::size_t> indices = core::split_indices(dataset, split, options.limit);
   const std::size_t n = indices.size();
   if (n == 0) throw UsageError("train-cp: no frames in split '" + split + "'");
   const auto t_start = std::chrono::steady_clock::now();

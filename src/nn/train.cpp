@@ -18,9 +18,8 @@ namespace lde::nn {
 
 DatasetSamples::DatasetSamples(const core::Dataset& dataset, const std::string& split,
                                std::size_t limit, eval::GroundTruthOptions gt)
-    : dataset_(dataset), indices_(dataset.split(split)), gt_(gt) {
+    : dataset_(dataset), indices_(core::split_indices(dataset, split, limit)), gt_(gt) {
   eval::validate(gt_);
-  if (limit > 0 && indices_.size() > limit) indices_.resize(limit);
   cache_.resize(indices_.size());
 }
 

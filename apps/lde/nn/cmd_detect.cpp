@@ -125,8 +125,7 @@ lde::cli::Register reg{
         lde::data::OpenOptions open;
         open.format = a->format;
         const auto dataset = lde::data::open_dataset(a->data, open);
-        auto indices = dataset->split(a->split);
-        if (a->limit > 0 && indices.size() > a->limit) indices.resize(a->limit);
+        const auto indices = lde::core::split_indices(*dataset, a->split, a->limit);
         const std::string what =
             late ? "late fusion of " + a->model
             : !a->model.empty()
