@@ -1,5 +1,7 @@
 #include "lde/core/dataset.hpp"
 
+#include "lde/core/error.hpp"
+
 namespace lde::core {
 
 const std::vector<std::string>& standard_splits() {
@@ -14,6 +16,27 @@ std::vector<std::size_t> Dataset::split(const std::string& name) const {
     return all;
   }
   return split_indices(name == "adaptation" ? std::string("train") : name);
+}
+
+void IndexedDataset::add_split(const std::string& name, std::vector<std::size_t> indices) {
+  auto [it, added] = splits_.insert_or_assign(name, std::move(indices));
+  if (added) split_order_.push_back(name);
+}
+
+std::vector<std::size_t> IndexedDataset::split_indices(const std::string& name) const {
+  auto it = splits_.find(name);
+  if (it == splits_.end()) throw UsageError(unknown_split_message(name));
+  return it->second;
+}
+
+std::string IndexedDataset::unknown_split_message(const std::string& name) const {
+  return source_ + ": no split '" + name + "' (" + split_list() + ")";
+}
+
+std::string IndexedDataset::split_list() const {
+  std::string out;
+  for (const auto& s : split_order_) out += (out.empty() ? "" : ", ") + s;
+  return out;
 }
 
 std::vector<std::size_t> split_indices(const Dataset& dataset, const std::string& split,

@@ -6,6 +6,7 @@
 #include <array>
 #include <cmath>
 #include <limits>
+#include <map>
 #include <optional>
 #include <unordered_map>
 
@@ -161,11 +162,12 @@ bool is_dair_root(const fs::path& root) {
 }
 
 DairDataset::DairDataset(fs::path root, DairOptions options)
-    : root_(std::move(root)), options_(std::move(options)) {
+    : core::IndexedDataset(root.string()), root_(std::move(root)), options_(std::move(options)) {
   if (!is_dair_root(root_))
     throw UsageError(fmt::format(
         "{}: not a DAIR-V2X-C root (cooperative/, vehicle-side/, infrastructure-side/ data_info.json)",
         root_.string()));
+  set_info({root_.string(), "dair", options_.bev_range});
   const fs::path coop_path = root_ / "cooperative" / "data_info.json";
   const fs::path veh_path = root_ / "vehicle-side" / "data_info.json";
   const fs::path inf_path = root_ / "infrastructure-side" / "data_info.json";
@@ -234,7 +236,7 @@ DairDataset::DairDataset(fs::path root, DairOptions options)
     return a.index < b.index;
   });
 
-  for (const char* s : {"train", "val", "test"}) splits_[s];
+  std::map<std::string, std::vector<std::size_t>> splits;
   fs::path split_file = options_.split_file;
   if (split_file.empty() && fs::exists(root_ / "cooperative-split-data.json"))
     split_file = root_ / "cooperative-split-data.json";
@@ -254,7 +256,8 @@ DairDataset::DairDataset(fs::path root, DairOptions options)
     for (std::size_t k = 0; k < frames_.size(); ++k) {
       auto it = split_of.find(frames_[k].index);
       if (it == split_of.end()) ++unlisted;
-      else splits_[it->second].push_back(k);
+      else
+        splits[it->second].push_back(k);
     }
     if (unlisted) log().info("{}: {} frames are in no split of {}", root_.string(), unlisted, split_file.string());
   } else {
@@ -264,16 +267,10 @@ DairDataset::DairDataset(fs::path root, DairOptions options)
     const auto assign = core::split_of_sequences(seqs.size());
     std::map<std::string, std::string> split_of;
     for (std::size_t s = 0; s < seqs.size(); ++s) split_of[seqs[s]] = assign[s];
-    for (std::size_t k = 0; k < frames_.size(); ++k) splits_[split_of[frames_[k].sequence]].push_back(k);
+    for (std::size_t k = 0; k < frames_.size(); ++k)
+      splits[split_of[frames_[k].sequence]].push_back(k);
   }
-}
-
-core::DatasetInfo DairDataset::info() const { return {root_.string(), "dair", options_.bev_range}; }
-
-std::vector<std::size_t> DairDataset::split_indices(const std::string& name) const {
-  auto it = splits_.find(name);
-  if (it == splits_.end()) throw UsageError(fmt::format("{}: no split '{}' (train, val, test)", root_.string(), name));
-  return it->second;
+  for (const char* s : {"train", "val", "test"}) add_split(s, std::move(splits[s]));
 }
 
 core::Frame DairDataset::frame(std::size_t i) const {

@@ -535,7 +535,8 @@ core::Frame read_native_frame(const fs::path& frame_dir) {
   return f;
 }
 
-NativeDataset::NativeDataset(fs::path dir) : dir_(std::move(dir)) {
+NativeDataset::NativeDataset(fs::path dir)
+    : core::IndexedDataset(dir.string()), dir_(std::move(dir)) {
   try {
     load_index();
   } catch (const YAML::Exception& e) {
@@ -570,23 +571,25 @@ void NativeDataset::load_index() {
         file, "format_version",
         fmt::format("unsupported version {} (this build reads {})", version, kNativeFormatVersion));
   }
-  info_.name =
+  core::DatasetInfo info;
+  info.name =
       yaml_as<std::string>(yaml_path, yaml_at(yaml_path, root, "", "name"), "name", "a string");
-  info_.domain =
+  info.domain =
       yaml_as<std::string>(yaml_path, yaml_at(yaml_path, root, "", "domain"), "domain", "a string");
   const YAML::Node range = yaml_at(yaml_path, root, "", "bev_range");
-  info_.bev_range.x_min =
+  info.bev_range.x_min =
       yaml_number(yaml_path, yaml_at(yaml_path, range, "bev_range", "x_min"), "bev_range.x_min");
-  info_.bev_range.x_max =
+  info.bev_range.x_max =
       yaml_number(yaml_path, yaml_at(yaml_path, range, "bev_range", "x_max"), "bev_range.x_max");
-  info_.bev_range.y_min =
+  info.bev_range.y_min =
       yaml_number(yaml_path, yaml_at(yaml_path, range, "bev_range", "y_min"), "bev_range.y_min");
-  info_.bev_range.y_max =
+  info.bev_range.y_max =
       yaml_number(yaml_path, yaml_at(yaml_path, range, "bev_range", "y_max"), "bev_range.y_max");
-  if (!(info_.bev_range.x_min < info_.bev_range.x_max) ||
-      !(info_.bev_range.y_min < info_.bev_range.y_max)) {
+  if (!(info.bev_range.x_min < info.bev_range.x_max) ||
+      !(info.bev_range.y_min < info.bev_range.y_max)) {
     throw DataError(file, "bev_range", "empty range (need x_min < x_max, y_min < y_max)");
   }
+  set_info(std::move(info));
 
   if (const YAML::Node attrs = root["attributes"]; attrs.IsDefined() && !attrs.IsNull()) {
     if (!attrs.IsMap()) yaml_fail(yaml_path, "attributes", attrs, "expected a mapping");
@@ -655,24 +658,14 @@ void NativeDataset::load_index() {
     } else {
       yaml_fail(yaml_path, field, s, "expected {sequences: [...]} or {frames: [...]}");
     }
-    split_order_.push_back(name);
-    splits_[name] = std::move(idx);
+    add_split(name, std::move(idx));
   }
 }
 
-core::DatasetInfo NativeDataset::info() const { return info_; }
 std::size_t NativeDataset::size() const { return frames_.size(); }
-std::vector<std::string> NativeDataset::split_names() const { return split_order_; }
 
-std::vector<std::size_t> NativeDataset::split_indices(const std::string& name) const {
-  auto it = splits_.find(name);
-  if (it == splits_.end()) {
-    std::string known;
-    for (const auto& s : split_order_) known += (known.empty() ? "" : ", ") + s;
-    throw UsageError(
-        fmt::format("{}: no split '{}' (has: {}; also 'all')", dir_.string(), name, known));
-  }
-  return it->second;
+std::string NativeDataset::unknown_split_message(const std::string& name) const {
+  return fmt::format("{}: no split '{}' (has: {}; also 'all')", dir_.string(), name, split_list());
 }
 
 core::Frame NativeDataset::frame(std::size_t i) const {

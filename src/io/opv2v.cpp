@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <map>
 #include <numbers>
 #include <optional>
 #include <set>
@@ -180,21 +181,20 @@ bool is_opv2v_root(const fs::path& root) {
 }
 
 Opv2vDataset::Opv2vDataset(fs::path root, Opv2vOptions options)
-    : root_(std::move(root)), options_(std::move(options)) {
+    : core::IndexedDataset(root.string()), root_(std::move(root)), options_(std::move(options)) {
   if (!is_opv2v_root(root_))
     throw UsageError(fmt::format("{}: not an OPV2V tree (split/scenario/agent/timestamp.yaml)", root_.string()));
-  info_.name = root_.string();
-  info_.domain = "opv2v";
-  info_.bev_range = options_.bev_range;
+  core::DatasetInfo info{root_.string(), "opv2v", options_.bev_range};
   const fs::path meta = root_ / "lde_dataset.yaml";
   if (fs::exists(meta)) {
     const Yaml y = rd::load_yaml(meta);
-    if (auto d = y.find("domain")) info_.domain = d->str();
+    if (auto d = y.find("domain")) info.domain = d->str();
     if (auto b = y.find("bev_range")) {
       const auto v = b->numbers(4);
-      info_.bev_range = {v[0], v[1], v[2], v[3]};
+      info.bev_range = {v[0], v[1], v[2], v[3]};
     }
   }
+  set_info(std::move(info));
 
   // Split folders, or scenarios directly under the root.
   std::vector<std::pair<std::string, fs::path>> split_dirs;  // (split name, folder)
@@ -222,6 +222,7 @@ Opv2vDataset::Opv2vDataset(fs::path root, Opv2vOptions options)
   if (!split_dirs.empty() && flat)
     log().warn("{}: scenarios directly under the root are ignored (the root has split folders)", root_.string());
 
+  std::map<std::string, std::vector<std::size_t>> splits;
   auto add_scenario = [&](const fs::path& dir, const std::string& split) {
     std::vector<int> ids;
     for (const auto& a : rd::list_dirs(dir))
@@ -251,7 +252,7 @@ Opv2vDataset::Opv2vDataset(fs::path root, Opv2vOptions options)
       ref.timestamp = ts;
       for (std::size_t k = 0; k < order.size(); ++k)
         if (stems[k].count(stem)) ref.agent_ids.push_back(order[k]);
-      splits_[split].push_back(frames_.size());
+      splits[split].push_back(frames_.size());
       frames_.push_back(std::move(ref));
     }
   };
@@ -267,26 +268,13 @@ Opv2vDataset::Opv2vDataset(fs::path root, Opv2vOptions options)
     const auto assign = core::split_of_sequences(scenarios.size());
     for (std::size_t i = 0; i < scenarios.size(); ++i) add_scenario(root_ / scenarios[i], assign[i]);
   }
+  // Every standard split exists, possibly empty, and comes first; other folders follow by name.
   for (const char* s : {"train", "val", "test"}) {
-    splits_[s];  // every standard split exists, possibly empty
-    split_order_.push_back(s);
+    add_split(s, std::move(splits[s]));
+    splits.erase(s);
   }
-  for (const auto& [name, idx] : splits_)
-    if (std::find(split_order_.begin(), split_order_.end(), name) == split_order_.end())
-      split_order_.push_back(name);
+  for (auto& [name, idx] : splits) add_split(name, std::move(idx));
   log().debug("{}: OPV2V tree with {} frames", root_.string(), frames_.size());
-}
-
-core::DatasetInfo Opv2vDataset::info() const { return info_; }
-
-std::vector<std::size_t> Opv2vDataset::split_indices(const std::string& name) const {
-  auto it = splits_.find(name);
-  if (it == splits_.end()) {
-    std::string known;
-    for (const auto& s : split_order_) known += (known.empty() ? "" : ", ") + s;
-    throw UsageError(fmt::format("{}: no split '{}' ({})", root_.string(), name, known));
-  }
-  return it->second;
 }
 
 core::Frame Opv2vDataset::frame(std::size_t i) const {

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <map>
 #include <optional>
 #include <unordered_map>
 #include <unordered_set>
@@ -133,7 +134,8 @@ std::optional<fs::path> table_dir(const fs::path& root, const std::string& versi
 bool is_v2xsim_root(const fs::path& root) { return table_dir(root, "").has_value(); }
 
 V2xSimDataset::V2xSimDataset(fs::path root, V2xSimOptions options)
-    : root_(std::move(root)), options_(std::move(options)) {
+    : core::IndexedDataset(root.string()), root_(std::move(root)), options_(std::move(options)) {
+  set_info({root_.string(), "v2xsim", options_.bev_range});
   const auto dir = table_dir(root_, options_.version);
   if (!dir)
     throw UsageError(fmt::format("{}: not a V2X-Sim root (a folder{} with scene.json, sample.json, sample_data.json)",
@@ -192,6 +194,7 @@ V2xSimDataset::V2xSimDataset(fs::path root, V2xSimOptions options)
   }
   // Scenes and their samples in order.
   std::vector<std::string> scene_names;
+  std::map<std::string, std::vector<std::size_t>> by_scene;  // frame indices
   for (std::size_t s = 0; s < scene.size(); ++s) {
     const Json sc = scene.row(s);
     const std::string name = sc.at("name").str();
@@ -218,7 +221,7 @@ V2xSimDataset::V2xSimDataset(fs::path root, V2xSimOptions options)
       if (f.agents.empty() || f.agents.front().k == options_.rsu_agent) {
         log().warn("{}: sample {} of scene {} has no vehicle LiDAR; skipped", dir->string(), token, name);
       } else {
-        splits_[name].push_back(frames_.size());  // per scene for now
+        by_scene[name].push_back(frames_.size());
         frames_.push_back(std::move(f));
       }
       key = smp.at("next");
@@ -226,21 +229,15 @@ V2xSimDataset::V2xSimDataset(fs::path root, V2xSimOptions options)
     }
   }
   // 8:1:1 by scene.
-  std::map<std::string, std::vector<std::size_t>> by_scene;
-  by_scene.swap(splits_);
-  for (const char* s : {"train", "val", "test"}) splits_[s];
+  std::map<std::string, std::vector<std::size_t>> splits;
   const auto assign = core::split_of_sequences(scene_names.size());
   for (std::size_t s = 0; s < scene_names.size(); ++s)
-    for (std::size_t i : by_scene[scene_names[s]]) splits_[assign[s]].push_back(i);
-  for (auto& [name, idx] : splits_) std::sort(idx.begin(), idx.end());
-}
-
-core::DatasetInfo V2xSimDataset::info() const { return {root_.string(), "v2xsim", options_.bev_range}; }
-
-std::vector<std::size_t> V2xSimDataset::split_indices(const std::string& name) const {
-  auto it = splits_.find(name);
-  if (it == splits_.end()) throw UsageError(fmt::format("{}: no split '{}' (train, val, test)", root_.string(), name));
-  return it->second;
+    for (std::size_t i : by_scene[scene_names[s]]) splits[assign[s]].push_back(i);
+  for (const char* s : {"train", "val", "test"}) {
+    std::vector<std::size_t>& idx = splits[s];
+    std::sort(idx.begin(), idx.end());
+    add_split(s, std::move(idx));
+  }
 }
 
 core::Frame V2xSimDataset::frame(std::size_t i) const {

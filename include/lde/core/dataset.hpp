@@ -1,6 +1,7 @@
 #pragma once
 
 #include <cstddef>
+#include <map>
 #include <memory>
 #include <string>
 #include <vector>
@@ -39,6 +40,38 @@ class Dataset {
  protected:
   /// Implementations return the indices of a known split name, or throw UsageError.
   virtual std::vector<std::size_t> split_indices(const std::string& name) const = 0;
+};
+
+/// A Dataset whose splits are lists of frame indices fixed when it is opened, as in the readers of
+/// datasets on disk: it keeps the info and the splits, in order, and answers info(), split_names()
+/// and the split look-up. A reader sets them in its constructor and keeps only its frames.
+class IndexedDataset : public Dataset {
+ public:
+  DatasetInfo info() const override { return info_; }
+  std::vector<std::string> split_names() const override { return split_order_; }
+
+ protected:
+  /// `source` heads the errors about this dataset (its root folder).
+  explicit IndexedDataset(std::string source) : source_(std::move(source)) {}
+
+  const std::string& source() const { return source_; }
+  void set_info(DatasetInfo info) { info_ = std::move(info); }
+  /// Split `name` holds `indices`; a new name comes after those added before, a name added again
+  /// gets the new indices and keeps its place.
+  void add_split(const std::string& name, std::vector<std::size_t> indices);
+
+  std::vector<std::size_t> split_indices(const std::string& name) const override;
+  /// The UsageError's message for a split this dataset does not have; by default
+  /// "SOURCE: no split 'NAME' (train, val, test)", listing its splits.
+  virtual std::string unknown_split_message(const std::string& name) const;
+  /// The split names joined by ", ".
+  std::string split_list() const;
+
+ private:
+  std::string source_;
+  DatasetInfo info_;
+  std::map<std::string, std::vector<std::size_t>> splits_;
+  std::vector<std::string> split_order_;
 };
 
 /// The frame indices of `split` (as Dataset::split: "all", "adaptation" = "train"), only the first

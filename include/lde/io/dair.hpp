@@ -27,7 +27,6 @@
 // ROOT/cooperative-split-data.json), else 8:1:1 by batch (sequence).
 
 #include <filesystem>
-#include <map>
 #include <string>
 #include <vector>
 
@@ -56,19 +55,14 @@ struct DairOptions {
 /// True if `root` holds cooperative/, vehicle-side/ and infrastructure-side/ data_info.json.
 bool is_dair_root(const std::filesystem::path& root);
 
-class DairDataset final : public core::Dataset {
+class DairDataset final : public core::IndexedDataset {
  public:
   /// Reads and cross-checks the three data_info.json files (UsageError if `root` is not a
   /// DAIR-V2X-C root, DataError for a malformed or inconsistent index).
   explicit DairDataset(std::filesystem::path root, DairOptions options = {});
 
-  core::DatasetInfo info() const override;
   std::size_t size() const override { return frames_.size(); }
   core::Frame frame(std::size_t i) const override;
-  std::vector<std::string> split_names() const override { return {"train", "val", "test"}; }
-
- protected:
-  std::vector<std::size_t> split_indices(const std::string& name) const override;
 
  private:
   struct FrameRef {
@@ -85,7 +79,6 @@ class DairDataset final : public core::Dataset {
   std::filesystem::path root_;
   DairOptions options_;
   std::vector<FrameRef> frames_;
-  std::map<std::string, std::vector<std::size_t>> splits_;
 };
 
 }  // namespace lde::io

@@ -36,29 +36,24 @@ void write_native_dataset(const core::Dataset& dataset, const std::filesystem::p
 
 /// A dataset in the native format. Opening reads and validates dataset.yaml; frames are read on
 /// demand. Every malformed file raises DataError naming the file and the field.
-class NativeDataset final : public core::Dataset {
+class NativeDataset final : public core::IndexedDataset {
  public:
   explicit NativeDataset(std::filesystem::path dir);
 
-  core::DatasetInfo info() const override;
   std::size_t size() const override;
   core::Frame frame(std::size_t i) const override;
-  std::vector<std::string> split_names() const override;
   const std::map<std::string, std::string>& attributes() const { return attributes_; }
   const std::filesystem::path& dir() const { return dir_; }
 
  protected:
-  std::vector<std::size_t> split_indices(const std::string& name) const override;
+  std::string unknown_split_message(const std::string& name) const override;
 
  private:
   void load_index();  // reads and validates dataset.yaml
 
   std::filesystem::path dir_;
-  core::DatasetInfo info_;
   std::map<std::string, std::string> attributes_;
   std::vector<std::pair<std::string, int>> frames_;  // (sequence, index)
-  std::map<std::string, std::vector<std::size_t>> splits_;
-  std::vector<std::string> split_order_;
 };
 
 /// Writes one frame's files into `frame_dir` (used by write_native_dataset and by converters).

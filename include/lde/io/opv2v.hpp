@@ -28,7 +28,6 @@
 // non-vehicle objects, so that reading an export gives back the frames it was written from.
 
 #include <filesystem>
-#include <map>
 #include <string>
 #include <vector>
 
@@ -51,18 +50,13 @@ struct Opv2vOptions {
 /// True if `root` looks like an OPV2V tree (split/scenario/agent/*.yaml or scenario/agent/*.yaml).
 bool is_opv2v_root(const std::filesystem::path& root);
 
-class Opv2vDataset final : public core::Dataset {
+class Opv2vDataset final : public core::IndexedDataset {
  public:
   /// Lists the tree (no file is parsed yet). UsageError if `root` is not an OPV2V tree.
   explicit Opv2vDataset(std::filesystem::path root, Opv2vOptions options = {});
 
-  core::DatasetInfo info() const override;
   std::size_t size() const override { return frames_.size(); }
   core::Frame frame(std::size_t i) const override;
-  std::vector<std::string> split_names() const override { return split_order_; }
-
- protected:
-  std::vector<std::size_t> split_indices(const std::string& name) const override;
 
  private:
   struct FrameRef {
@@ -74,10 +68,7 @@ class Opv2vDataset final : public core::Dataset {
   };
   std::filesystem::path root_;
   Opv2vOptions options_;
-  core::DatasetInfo info_;
   std::vector<FrameRef> frames_;
-  std::map<std::string, std::vector<std::size_t>> splits_;
-  std::vector<std::string> split_order_;
 };
 
 struct Opv2vExportOptions {

@@ -19,7 +19,6 @@
 // over all agents). Splits: 8:1:1 by scene (the dataset ships no split file).
 
 #include <filesystem>
-#include <map>
 #include <string>
 #include <vector>
 
@@ -43,19 +42,14 @@ struct V2xSimOptions {
 /// True if `root` holds a folder with scene.json, sample.json and sample_data.json.
 bool is_v2xsim_root(const std::filesystem::path& root);
 
-class V2xSimDataset final : public core::Dataset {
+class V2xSimDataset final : public core::IndexedDataset {
  public:
   /// Loads and cross-checks the tables (UsageError if `root` is not a V2X-Sim root, DataError for
   /// a missing table, a dangling token or a malformed row).
   explicit V2xSimDataset(std::filesystem::path root, V2xSimOptions options = {});
 
-  core::DatasetInfo info() const override;
   std::size_t size() const override { return frames_.size(); }
   core::Frame frame(std::size_t i) const override;
-  std::vector<std::string> split_names() const override { return {"train", "val", "test"}; }
-
- protected:
-  std::vector<std::size_t> split_indices(const std::string& name) const override;
 
  private:
   struct AgentRef {
@@ -81,7 +75,6 @@ class V2xSimDataset final : public core::Dataset {
   std::filesystem::path root_;
   V2xSimOptions options_;
   std::vector<FrameRef> frames_;
-  std::map<std::string, std::vector<std::size_t>> splits_;
 };
 
 }  // namespace lde::io
