@@ -3,8 +3,6 @@
 // profile, the run options, Ctrl-C (save and exit 130) and the closing line.
 #include <CLI/CLI.hpp>
 #include <algorithm>
-#include <atomic>
-#include <csignal>
 #include <cstdio>
 #include <cstdlib>
 #include <memory>
@@ -13,9 +11,10 @@
 #include <thread>
 
 #include "../data_args.hpp"
+#include "../interrupt.hpp"
 #include "lde/core/error.hpp"
-#include "lde/core/progress.hpp"
 #include "lde/core/log.hpp"
+#include "lde/core/progress.hpp"
 #include "lde/io/atomic_file.hpp"
 #include "lde/nn/config.hpp"
 #include "lde/nn/distributed.hpp"
@@ -154,8 +153,9 @@ inline nn::TrainRunOptions run_options(const Args& a, const torch::Device& devic
   return run;
 }
 
-inline std::atomic<bool> g_stop{false};
-extern "C" inline void on_sigint(int) { g_stop.store(true); }
+// The names cmd_adapt.cpp and cmd_experiment.cpp use (interrupt.hpp holds them).
+using lde::cli::g_stop;
+using lde::cli::on_sigint;
 
 /// Runs `train(run)` with Ctrl-C setting run.stop (the loop then saves and returns), writes the
 /// config beside the checkpoint, prints the closing line; the exit code (130 after Ctrl-C).
@@ -170,17 +170,12 @@ int run(const Args& a, const nn::DetectorConfig& config, nn::TrainRunOptions run
     run.show_progress = run.show_progress && main_rank;
     if (!main_rank && lde::log().level() < spdlog::level::warn) lde::log().set_level(spdlog::level::warn);
   }
-  g_stop.store(false);
-  run.stop = &g_stop;
-  auto previous = std::signal(SIGINT, on_sigint);
   nn::TrainResult result;
-  try {
+  {
+    const StopOnSigint sigint;
+    run.stop = sigint.flag();
     result = train(run);
-  } catch (...) {
-    std::signal(SIGINT, previous);
-    throw;
   }
-  std::signal(SIGINT, previous);
   if (dist) {
     const auto& st = dist->gradient_stats();
     if (st.calls > 0) {
@@ -194,7 +189,7 @@ int run(const Args& a, const nn::DetectorConfig& config, nn::TrainRunOptions run
                       1e3 * bn.seconds / steps, static_cast<double>(bn.bytes) / steps / 1e3);
     }
   }
-  if (!main_rank) return result.interrupted && g_stop.load() ? 130 : 0;
+  if (!main_rank) return result.interrupted && StopOnSigint::requested() ? 130 : 0;
   // The config that produced the checkpoint, beside it (it is inside the checkpoint too).
   io::write_file_atomic(a.out + ".yaml", nn::to_yaml(config));
   // The closing line: where and why it stopped, where the checkpoint went, how to go on.
@@ -207,7 +202,7 @@ int run(const Args& a, const nn::DetectorConfig& config, nn::TrainRunOptions run
   std::printf("%s (last loss %.4f, %s); %s %s%s\n", nn::describe_stop(result, run).c_str(),
               result.state.last_loss, format_duration(result.seconds).c_str(), what, a.out.c_str(),
               next);
-  return result.interrupted && g_stop.load() ? 130 : 0;
+  return result.interrupted && StopOnSigint::requested() ? 130 : 0;
 }
 
 }  // namespace lde::cli::train
