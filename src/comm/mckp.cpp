@@ -143,7 +143,7 @@ MckpSolution greedy_mckp(const MckpInstance& inst) {
   // Sorting dominates the planner on dense maps (5 × 4096 candidates), so: stable LSD radix sort
   // on the bits of η (positive doubles order like their bit patterns), 8 bits per pass, passes
   // where every key has the same byte skipped; ties keep the input order, which is made
-  // (group, owner) ascending first — the tie rule of DESIGN §8.
+  // (group, owner) ascending first — the tie rule of docs/sharing.md#policies.
   const std::size_t n = inst.items.size();
   struct Key {
     std::uint64_t rank;  // ascending rank = descending η

@@ -4,6 +4,7 @@
 
 #include "lde/core/error.hpp"
 
+// The values and which of them are this project's choice: docs/simulator.md#presets.
 namespace lde::sim {
 namespace {
 
@@ -11,7 +12,7 @@ core::LidarSpec spinning(int beams, double top_deg, double bottom_deg, double ra
                          double mount_m, double noise_m, double dropout) {
   core::LidarSpec s;
   s.vertical_angles_deg = core::LidarSpec::uniform_angles(beams, top_deg, bottom_deg);
-  s.azimuth_steps = 1024;  // DESIGN §5 (source, v2xsim); the table leaves dair's open: same
+  s.azimuth_steps = 1024;  // given for source and v2xsim; not for dair: the same
   s.horizontal_fov_deg = 360.0;
   s.range_m = range_m;
   s.mount_height_m = mount_m;
@@ -29,20 +30,19 @@ Preset make_source() {
   p.role = "pretraining (OPV2V-like)";
   p.min_cavs = 2;
   p.max_cavs = 5;
-  // 64 beams, +2°…−24.9°, 1024 steps, 120 m, mount 1.9 m, σ 0.02 m, drop 2 % (DESIGN §5).
+  // 64 beams, +2°…−24.9°, 1024 steps, 120 m, mount 1.9 m, σ 0.02 m, drop 2 %.
   p.vehicle_lidar = spinning(64, 2.0, -24.9, 120.0, 1.9, 0.02, 0.02);
-  // Cars l≈N(4.4,0.3) w≈N(1.85,0.1) h≈N(1.5,0.1), 10 % vans (DESIGN §5). Van sizes are not in the
-  // table: a typical panel van.
+  // Cars l≈N(4.4,0.3) w≈N(1.85,0.1) h≈N(1.5,0.1), 10 % vans; van sizes are ours (a panel van).
   p.vehicle_types = {{"car", 0.9, {4.4, 0.3}, {1.85, 0.1}, {1.5, 0.1}},
                      {"van", 0.1, {5.0, 0.3}, {2.0, 0.1}, {1.95, 0.1}}};
   p.pedestrian_type = pedestrian();
-  p.block_min_m = 70.0;  // blocks 70–100 m, 2-lane roads (DESIGN §5)
+  p.block_min_m = 70.0;  // blocks 70–100 m, 2-lane roads
   p.block_max_m = 100.0;
   p.lanes_per_direction = 1;
   p.moving_per_100m_lane = 5.0;
   p.queue_mean = 1.5;
   p.parked_probability = 0.35;
-  p.pedestrians_per_100m = 0.5;  // the table names pedestrians for v2xsim only: few here
+  p.pedestrians_per_100m = 0.5;  // ours: few here, more in v2xsim
   p.bev_range = {-51.2, 51.2, -51.2, 51.2};
   return p;
 }
@@ -53,9 +53,9 @@ Preset make_v2xsim() {
   p.role = "target 1 (V2X-Sim-like)";
   p.min_cavs = 3;  // 3–5 CAVs
   p.max_cavs = 5;
-  // 32 beams, +10°…−30°, 1024 steps, 70 m, mount 1.7 m, σ 0.03 m, drop 8 % (DESIGN §5).
+  // 32 beams, +10°…−30°, 1024 steps, 70 m, mount 1.7 m, σ 0.03 m, drop 8 %.
   p.vehicle_lidar = spinning(32, 10.0, -30.0, 70.0, 1.7, 0.03, 0.08);
-  // SUV/van/truck mix l≈N(4.9,0.6) w≈N(2.0,0.15) h≈N(1.75,0.2) (DESIGN §5): one overall
+  // SUV/van/truck mix l≈N(4.9,0.6) w≈N(2.0,0.15) h≈N(1.75,0.2): one overall
   // distribution, the type named from the drawn length (type_by_length).
   p.vehicle_types = {{"mix", 1.0, {4.9, 0.6}, {2.0, 0.15}, {1.75, 0.2}}};
   p.type_by_length = {
@@ -77,9 +77,9 @@ Preset make_dair() {
   p.min_cavs = 1;  // 1 vehicle + 1 roadside unit at an intersection
   p.max_cavs = 1;
   p.roadside_unit = true;
-  // Vehicle 40 beams +15°…−25°, 100 m, mount 1.9 m; σ 0.05 m, drop 10 % (DESIGN §5).
+  // Vehicle 40 beams +15°…−25°, 100 m, mount 1.9 m; σ 0.05 m, drop 10 %.
   p.vehicle_lidar = spinning(40, 15.0, -25.0, 100.0, 1.9, 0.05, 0.10);
-  // RSU 128 beams 0°…−40°, 120° horizontal FoV, 150 m, mount 6 m (DESIGN §5). 1024 steps over
+  // RSU 128 beams 0°…−40°, 120° horizontal FoV, 150 m, mount 6 m. 1024 steps over
   // the 120° sector (0.12°: roadside LiDARs are denser than the vehicles').
   p.rsu_lidar = spinning(128, 0.0, -40.0, 150.0, 6.0, 0.05, 0.10);
   p.rsu_lidar.horizontal_fov_deg = 120.0;
@@ -87,10 +87,10 @@ Preset make_dair() {
   // vehicle LiDAR's does (its infrastructure-only detectors use the vehicle range z ∈ [−3, 1] and
   // the car anchor at z −1.78): the RSU's cloud is written at the vehicle mount, 1.9 m.
   p.rsu_virtual_mount_m = p.vehicle_lidar.mount_height_m;
-  p.pose_noise_xy_m = 0.2;  // pose noise 0.2 m / 0.3° (DESIGN §5)
+  p.pose_noise_xy_m = 0.2;  // pose noise 0.2 m / 0.3°
   p.pose_noise_yaw_deg = 0.3;
-  // car/van/truck/bus mix (DESIGN §5; shares and sizes are not in the table: typical Chinese urban
-  // arterial traffic, sizes of common models).
+  // car/van/truck/bus mix (shares and sizes are ours: typical Chinese urban arterial traffic,
+  // sizes of common models).
   p.vehicle_types = {{"car", 0.7, {4.6, 0.3}, {1.85, 0.1}, {1.5, 0.1}},
                      {"van", 0.15, {5.2, 0.3}, {2.0, 0.1}, {2.1, 0.15}},
                      {"truck", 0.1, {7.5, 1.0}, {2.4, 0.1}, {3.0, 0.25}},

@@ -254,7 +254,7 @@ TEST(Mckp, ExactGivesUpPastTheNodeLimit) {
 
 TEST(Mckp, GreedyOrderMatchesAComparisonSortReference) {
   // greedy_mckp sorts by radix on the bits of η; the reference sorts with std::sort and the
-  // DESIGN §8 rule spelled out: η descending, then cell, then CAV.
+  // The rule of docs/sharing.md#policies spelled out: η descending, then cell, then CAV.
   std::mt19937 gen(8);
   for (int it = 0; it < 200; ++it) {
     Gen g;

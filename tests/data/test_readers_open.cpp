@@ -1,6 +1,6 @@
 // The dataset readers behind --data: auto-detection of each real-dataset root, --format forcing,
-// and the round trip simulate → export OPV2V → read (DESIGN §4: a frame is the same however it is
-// stored).
+// and the round trip simulate → export OPV2V → read (docs/architecture.md#data-model: a frame is
+// the same however it is stored).
 #include <gtest/gtest.h>
 
 #include <filesystem>

@@ -324,8 +324,8 @@ TEST(SimDataset, RoadsideCloudIsInItsVirtualLidarFrame) {
 }
 
 TEST(SimWorld, VehicleSizesFollowThePresetTable) {
-  // Mean sizes over the vehicles of a few sequences (DESIGN §5): source cars N(4.4, 1.85, 1.5)
-  // with 10 % vans; v2xsim N(4.9, 2.0, 1.75).
+  // Mean sizes over the vehicles of a few sequences (docs/simulator.md#presets): source cars
+  // N(4.4, 1.85, 1.5) with 10 % vans; v2xsim N(4.9, 2.0, 1.75).
   const auto means = [](const std::string& name, const std::string& only_type) {
     Eigen::Vector3d sum = Eigen::Vector3d::Zero();
     int n = 0;

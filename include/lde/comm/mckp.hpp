@@ -5,8 +5,8 @@
 // the latency budget (5c): Σ_k bytes_k · 8 / R_k ≤ T, where bytes_k includes the packet header of
 // owner k once it sends anything (a fixed charge).
 //
-// greedy_mckp is the paper's heuristic (DESIGN §8); exact_mckp (branch and bound) and
-// lp_upper_bound measure how far it is from optimal.
+// greedy_mckp is the paper's heuristic (docs/sharing.md#policies); exact_mckp (branch and bound)
+// and lp_upper_bound measure how far it is from optimal.
 
 #include <cstddef>
 #include <cstdint>
@@ -66,8 +66,9 @@ struct MckpSolution {
 [[nodiscard]] MckpSolution take_in_order(const MckpInstance& instance,
                                          std::span<const std::size_t> order, bool exclusive_groups);
 
-/// DESIGN §8: items sorted by η = value / Δt (Δt = bytes·8/R_owner, fixed charge not included)
-/// descending, ties by group then owner ascending, then take_in_order(exclusive).
+/// The paper's rule (docs/sharing.md#policies): items sorted by η = value / Δt
+/// (Δt = bytes·8/R_owner, fixed charge not included) descending, ties by group then owner
+/// ascending, then take_in_order(exclusive).
 [[nodiscard]] MckpSolution greedy_mckp(const MckpInstance& instance);
 
 struct ExactOptions {

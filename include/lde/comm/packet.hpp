@@ -1,7 +1,7 @@
 #pragma once
-// Wire format of the feature sharing (DESIGN §8): the learner's request (learner → CAV: which
-// cells) and the CAV's feature packet (CAV → learner: those cells' feature blocks). Sizes are
-// exact, so the latency of what is really sent is known before it is sent.
+// Wire format of the feature sharing (docs/sharing.md#wire-format): the learner's request (learner
+// → CAV: which cells) and the CAV's feature packet (CAV → learner: those cells' feature blocks).
+// Sizes are exact, so the latency of what is really sent is known before it is sent.
 //
 // Feature packet, little-endian, version 1:
 //   off size field

@@ -1,6 +1,6 @@
 #pragma once
-// The sharing planner (paper §IV-B, DESIGN §8): which cells each CAV sends to the learner under
-// the latency budget T, and the round trip of those cells through the wire format.
+// The sharing planner (paper §IV-B, docs/sharing.md): which cells each CAV sends to the learner
+// under the latency budget T, and the round trip of those cells through the wire format.
 //
 // Thin call for the CP model (all buffers contiguous float32, the learner's grid):
 //   comm::SharingInputs in{.grid_h = H, .grid_w = W, .channels = C, .ego_utility = D_ego,
@@ -44,9 +44,9 @@ struct SharingInputs {
 };
 
 struct SharingOptions {
-  std::string policy = "greedy";  // greedy | random | where2comm | full | all (DESIGN §8)
+  std::string policy = "greedy";  // greedy | random | where2comm | full | all (docs/sharing.md)
   double budget_ms = 300.0;       // T, paper §V-A; +inf = no budget
-  int cell_h = 4, cell_w = 4;     // a_h × a_w, DESIGN §8 (default 4×4)
+  int cell_h = 4, cell_w = 4;     // a_h × a_w (paper §IV-B; default 4×4)
   FeatureDtype dtype = FeatureDtype::fp32;  // on the wire (ours: the features' own dtype)
   /// Charge the learner → CAV request packets against T too (at the same rate R_i, assuming a
   /// reciprocal channel). The paper's (5c) counts only the feature upload; off by default. Either
@@ -60,9 +60,9 @@ struct SharingOptions {
   // where2comm (Hu et al. 2022; OpenCOOD's Communication module): smooth the CAV's own
   // confidence map with a k×k Gaussian of weights exp(−r²/2σ²)/(2πσ), zero padding, and send the
   // cells whose smoothed maximum exceeds the threshold.
-  int where2comm_kernel = 5;           // k, DESIGN §8
-  double where2comm_sigma = 1.0;       // σ in grids, DESIGN §8
-  double where2comm_threshold = 0.01;  // DESIGN §8
+  int where2comm_kernel = 5;           // k (OpenCOOD Where2comm)
+  double where2comm_sigma = 1.0;       // σ in grids (OpenCOOD Where2comm)
+  double where2comm_threshold = 0.01;  // OpenCOOD Where2comm
 };
 
 /// Throws ConfigError naming the key (sharing.budget_ms, sharing.cell, ...) for a bad value.

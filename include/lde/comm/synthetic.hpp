@@ -40,7 +40,7 @@ struct SyntheticOptions {
   /// sigmoid maps are never exactly 0, so their gaps are positive almost everywhere.
   double background = 0.0;
   double min_cav_distance_m = 5.0;
-  double max_cav_distance_m = 70.0;  // CAVs within 70 m of the learner (DESIGN §5)
+  double max_cav_distance_m = 70.0;  // CAVs within 70 m of the learner (docs/simulator.md)
   ChannelOptions channel;            // eq. (3); channel.seed is ignored, `seed` is used
 };
 

@@ -8,8 +8,9 @@ namespace lde::core {
 /// Wraps an angle to [-π, π).
 double normalize_angle(double rad);
 
-/// An oriented 3-D box (DESIGN §3): (x, y, z) is the centre; l along the heading, w across, h
-/// vertical (metres); yaw counter-clockwise from +x (radians, kept in [-π, π) by `normalized`).
+/// An oriented 3-D box (docs/architecture.md#conventions): (x, y, z) is the centre; l along the
+/// heading, w across, h vertical (metres); yaw counter-clockwise from +x (radians, kept in [-π, π)
+/// by `normalized`).
 struct Box3D {
   double x = 0, y = 0, z = 0;
   double l = 0, w = 0, h = 0;

@@ -6,7 +6,8 @@
 namespace lde {
 
 /// Base of every error the library throws for bad input or a failed operation. The CLI maps the
-/// subclasses to exit codes (DESIGN §13): UsageError/ConfigError 2, DataError 3, anything else 1.
+/// subclasses to exit codes (docs/architecture.md#errors-and-exit-codes): UsageError/ConfigError 2,
+/// DataError 3, anything else 1.
 class Error : public std::runtime_error {
  public:
   explicit Error(const std::string& message) : std::runtime_error(message) {}

@@ -62,7 +62,7 @@ struct AgentFrame {
   std::optional<Box3D> box_world;  // the agent's own body (CAVs; DOtA uses it)
 };
 
-/// Object classes of the scenes. v1 evaluates `vehicle` only (DESIGN §3).
+/// Object classes of the scenes. v1 evaluates `vehicle` only (docs/architecture.md#conventions).
 enum class ObjectClass { vehicle, pedestrian, cyclist };
 std::string_view to_string(ObjectClass cls);
 ObjectClass object_class_from_string(std::string_view name);

@@ -1,5 +1,6 @@
 #pragma once
-// Process-wide runtime settings every lde program applies once at start (DESIGN §13).
+// Process-wide runtime settings every lde program applies once at start
+// (docs/architecture.md#runtime-threads-and-memory).
 //
 // These VMs hand freed pages back to their host: touching fresh memory costs ~12 µs per 4 KiB page
 // (0.33 GB/s), against ~18 GB/s for memory already mapped. glibc serves large blocks with mmap and

@@ -18,7 +18,7 @@ namespace lde::data {
 
 struct LabelFilterOptions {
   labels::FovFilterOptions fov;   // the rules and their parameters (sensor fields per frame)
-  double min_score = 0.0;         // labels below it are dropped first (DESIGN §10: τ = 0.25); 0: none
+  double min_score = 0.0;         // labels below it are dropped first (lde: τ = 0.25); 0: none
   std::optional<double> range_m;  // replaces the learner LidarSpec's range
   bool beam_gap_auto = false;     // beam_gap_deg from each frame's learner LidarSpec
   bool show_progress = true;

@@ -1,5 +1,5 @@
 #pragma once
-// Average precision and label recall/precision (DESIGN §11), the protocol of OpenCOOD's
+// Average precision and label recall/precision (docs/evaluation.md), the protocol of OpenCOOD's
 // opencood/utils/eval_utils.py (caluclate_tp_fp, calculate_ap, voc_ap) on BEV rotated IoU.
 // docs/evaluation.md describes it in words.
 //
@@ -42,12 +42,12 @@ struct DistanceBand {
   bool contains(const core::Box3D& b) const;
 };
 
-/// 0–30, 30–50, 50+ m: the bands DAIR-V2X reports (DESIGN §11).
+/// 0–30, 30–50, 50+ m: the bands DAIR-V2X reports (docs/evaluation.md#distance-bands).
 std::vector<DistanceBand> default_bands();
 
 struct EvalOptions {
-  std::vector<double> iou_thresholds{0.3, 0.5, 0.7};  // BEV rotated IoU, DESIGN §11 / OpenCOOD
-  bool per_frame_sort = false;  // true: OpenCOOD's original per-frame order (DESIGN §11)
+  std::vector<double> iou_thresholds{0.3, 0.5, 0.7};  // BEV rotated IoU, as OpenCOOD
+  bool per_frame_sort = false;  // true: OpenCOOD's original per-frame order (docs/evaluation.md)
   std::vector<DistanceBand> bands = default_bands();  // also evaluated per band; empty: none
   /// Recall/precision count only detections with score >= this; unset: every detection counts
   /// (the label-quality metric of the paper's Table II). AP always uses every detection.

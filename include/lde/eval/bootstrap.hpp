@@ -1,8 +1,9 @@
 #pragma once
-// Paired cluster bootstrap of AP differences (DESIGN §12): how sure is "method A beats method B"
-// on one test split? Frames of a sequence are correlated (10 Hz), so whole sequences are resampled
-// with replacement; both methods are scored on the same resampled frames (paired). The paper
-// reports no intervals; the experiment report shows one beside every Table I difference.
+// Paired cluster bootstrap of AP differences (docs/evaluation.md#paired-bootstrap-intervals):
+// how sure is "method A beats method B" on one test split? Frames of a sequence are correlated
+// (10 Hz), so whole sequences are resampled with replacement; both methods are scored on the same
+// resampled frames (paired). The paper reports no intervals; the experiment report shows one
+// beside every Table I difference.
 
 #include <cstddef>
 #include <cstdint>

@@ -1,7 +1,8 @@
 #pragma once
-// The learner's ground truth (DESIGN §11): the objects of a frame, in the learner's sensor frame,
-// that lie inside the learner's BEV range and that the visibility rule admits. The same rule
-// defines the ground truth of AP and of label recall/precision (paper Table II).
+// The learner's ground truth (docs/evaluation.md#ground-truth-the-visibility-rule): the objects of
+// a frame, in the learner's sensor frame, that lie inside the learner's BEV range and that the
+// visibility rule admits. The same rule defines the ground truth of AP and of label
+// recall/precision (paper Table II).
 
 #include <cstdint>
 #include <string>
@@ -13,10 +14,10 @@
 namespace lde::eval {
 
 struct GroundTruthOptions {
-  /// An object counts when it has at least this many LiDAR points (DESIGN §11: 1) in the scan of
+  /// An object counts when it has at least this many LiDAR points (default 1) in the scan of
   /// the agent(s) named by `visible_to`; 0 = every object in range, seen or not.
   int min_points = 1;
-  /// learner: ≥ min_points in the learner's own scan (the learner's GT, DESIGN §11).
+  /// learner: ≥ min_points in the learner's own scan (the learner's GT, the default).
   /// any: ≥ min_points in at least one agent's scan (how OpenCOOD evaluates collaborative
   /// perception: the union of what the agents see).
   enum class VisibleTo { learner, any };
@@ -24,7 +25,8 @@ struct GroundTruthOptions {
   /// Evaluation range in the learner's sensor frame; an object counts when its BEV centre is
   /// inside (x_min <= x < x_max, y_min <= y < y_max).
   core::BevRange range;
-  /// v1 evaluates the `vehicle` class only (DESIGN §3); false keeps every class.
+  /// v1 evaluates the `vehicle` class only (docs/architecture.md#conventions); false keeps every
+  /// class.
   bool vehicles_only = true;
 };
 

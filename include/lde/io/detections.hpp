@@ -3,8 +3,8 @@
 //   {"format": "lde-detections", "version": 1, "coordinates": "learner",
 //    "frames": [{"sequence": S, "index": I,
 //                "boxes": [{"x","y","z","l","w","h","yaw","score","class"}]}]}
-// Boxes are in the learner's sensor frame (DESIGN §3); `score` is absent for ground truth.
-// Unknown keys (at the top, per frame, per box) are kept and written back.
+// Boxes are in the learner's sensor frame (docs/architecture.md#conventions); `score` is absent for
+// ground truth. Unknown keys (at the top, per frame, per box) are kept and written back.
 
 #include <filesystem>
 #include <nlohmann/json.hpp>

@@ -1,8 +1,8 @@
 #pragma once
 // Points per object per agent, computed from the clouds. The real datasets do not ship these
 // counts (V2X-Sim's num_lidar_pts is over all agents, OPV2V and DAIR have none), yet the
-// evaluation's visibility rule (DESIGN §11: ≥ k points in the learner's scan) needs them, so the
-// readers count the points of each agent's cloud that fall inside each object's box.
+// evaluation's visibility rule (docs/evaluation.md: ≥ k points in the learner's scan) needs them,
+// so the readers count the points of each agent's cloud that fall inside each object's box.
 
 #include <Eigen/Geometry>
 #include <cstdint>

@@ -1,7 +1,7 @@
 #pragma once
 // Commonsense-prototype pseudo labels (CPD; Wu et al., "Commonsense Prototype for Outdoor
 // Unsupervised 3D Object Detection", CVPR 2024; code github.com/hailanyi/CPD), simplified to single
-// frames as DESIGN §10 `cpd` says (no tracking, no multi-frame merge):
+// frames as docs/methods.md says (no tracking, no multi-frame merge):
 //
 //   1. ground removal: one plane fitted to the cloud (Zermas et al., "Fast Segmentation of 3D
 //      Point Clouds", ICRA 2017: seeds from the lowest points, least-squares refits); points
@@ -23,7 +23,7 @@
 //      and is scored again;
 //   7. loss weight: CSS clipped to [0.5, 0.7] mapped to [0, 1]; boxes with CSS ≤ 0.5 or beyond
 //      75 m are dropped (CPD `sample_prototype_cpu`).
-// All boxes and points in the sensor frame (DESIGN §3). Deterministic.
+// All boxes and points in the sensor frame (docs/architecture.md#conventions). Deterministic.
 
 #include <Eigen/Core>
 #include <array>
@@ -80,7 +80,7 @@ struct GroundPlane {
 struct ClusterOptions {
   double radius_m = 0.5;       // DBSCAN ε: CPD cluster_dis (waymo_unsupervised_cproto.yaml)
   int core_min_points = 10;    // DBSCAN min_samples (point itself included): CPD outline_utils.py
-  int min_cluster_points = 5;  // clusters smaller are dropped: CPD cluster_min_points; DESIGN §10
+  int min_cluster_points = 5;  // clusters smaller are dropped: CPD cluster_min_points
   double max_height_m = 4.0;   // a cluster reaching higher above the ground is dropped: CPD
                                // discard_max_height
 };
@@ -121,7 +121,7 @@ struct BoxFitOptions {
 [[nodiscard]] std::optional<core::Box3D> fit_box_bev(std::span<const Eigen::Vector3f> points,
                                                      const BoxFitOptions& options = {});
 
-/// CPD's size classes; v1 keeps vehicles (DESIGN §3).
+/// CPD's size classes; v1 keeps vehicles (docs/architecture.md#conventions).
 enum class CpdClass : std::uint8_t { dis_small, vehicle, pedestrian, cyclist, dis_large };
 
 /// A half-open range (lo, hi], m.

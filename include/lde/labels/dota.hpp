@@ -1,7 +1,7 @@
 #pragma once
 // DOtA pseudo labels (Xia et al., "Learning to Detect Objects from Multi-Agent LiDAR Scans without
 // Manual Labels", arXiv 2503.08421, 2025; code github.com/xmuqimingxia/DOtAv2, tools/MBE.py and
-// tools/box_score_for_mbe.py), simplified as DESIGN §10 `dota` says:
+// tools/box_score_for_mbe.py), simplified as docs/methods.md says:
 //
 //   initial labels = the connected agents' own broadcast boxes (exact: kept, quality 1) plus the
 //   learner's preliminary detections with score ≥ 0.2 that do not overlap a broadcast box;
@@ -20,7 +20,7 @@
 //   box's edges, small when the box is too large for them. It weights the loss.
 // Where ours differs (docs/methods.md): DOtA's inner ratio uses convex-hull vertex counts (and the
 // released MBE.py computes it from the outer ratios by mistake, so nothing could pass); we use
-// point counts, as DESIGN §10 says. One frame, not DOtA's ±25-frame accumulation.
+// point counts, as docs/methods.md says. One frame, not DOtA's ±25-frame accumulation.
 
 #include <Eigen/Geometry>
 #include <array>

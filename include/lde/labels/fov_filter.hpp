@@ -1,6 +1,6 @@
 #pragma once
-// FoV-based pseudo-label filtering (paper §IV-C, DESIGN §9): keep only the collaborative-perception
-// boxes the learner can itself see.
+// FoV-based pseudo-label filtering (paper §IV-C, docs/fov_filter.md): keep only the
+// collaborative-perception boxes the learner can itself see.
 //
 //   1. sort by the distance d_i from the sensor to the box centre, ascending;
 //   2. shrink l, w, h by ε_i = ε_min + (ε_max − ε_min)·e^{−λ d_i} (eq. 7), centre and yaw kept;
@@ -57,7 +57,7 @@ struct FovFilterOptions {
   double mount_height_m = 1.9;        // sensor height above the ground, m (LidarSpec)
 
   // --- line of sight on the learner's cloud ---------------------------------------------------
-  double voxel_size_m = 0.2;      // occupancy voxel, m (DESIGN §9)
+  double voxel_size_m = 0.2;      // occupancy voxel, m (docs/fov_filter.md)
   double own_box_margin_m = 0.2;  // the target's own points: unshrunken box grown by this, m (§9)
   /// Ground rule: points lower than this above the ground plane z = origin_z − mount_height_m do
   /// not occupy (m; ours). 0.3 m is 6σ of the noisiest preset's range noise (dair, 0.05 m) and
@@ -144,11 +144,11 @@ class FovFilterWorkspace {
   std::unique_ptr<VoxelOccupancy> occupancy_;
 };
 
-/// Runs the filter. `boxes`: CP boxes in the learner's sensor frame (DESIGN §3 conventions);
-/// `cloud`: the learner's own scan in the same frame. Points with a NaN/Inf coordinate are ignored
-/// (and counted in the result): they are "no return" markers in organised clouds, not obstacles.
-/// Throws DataError (field `boxes[i]`) for a box with a non-finite value or a size that is not > 0,
-/// ConfigError for bad options.
+/// Runs the filter. `boxes`: CP boxes in the learner's sensor frame
+/// (docs/architecture.md#conventions); `cloud`: the learner's own scan in the same frame. Points
+/// with a NaN/Inf coordinate are ignored (and counted in the result): they are "no return" markers
+/// in organised clouds, not obstacles. Throws DataError (field `boxes[i]`) for a box with a
+/// non-finite value or a size that is not > 0, ConfigError for bad options.
 [[nodiscard]] FovFilterResult fov_filter(std::span<const core::Box3D> boxes,
                                          const core::PointCloud& cloud,
                                          const FovFilterOptions& options = {});

@@ -3,7 +3,7 @@
 // Detectors Generalize", CVPR 2020, §4 and its code stat_norm/norm.py): the source domain's
 // labelled objects are resized to the target domain's mean object size, and the LiDAR points inside
 // each box are moved with it, so a detector fine-tuned on the normalised source data predicts
-// target-sized boxes. DESIGN §10 `sn`.
+// target-sized boxes. `sn` in docs/methods.md.
 //
 // Per box b with size (l, w, h) and the mean size difference Δ = target mean − source mean:
 //   l' = l + Δl, w' = w + Δw, h' = h + Δh  (SN's `single_scale` with ratio 1);

@@ -1,7 +1,7 @@
 #pragma once
 // Sparse voxel occupancy of one LiDAR cloud and an exact voxel traversal (Amanatides & Woo, "A Fast
 // Voxel Traversal Algorithm for Ray Tracing", Eurographics 1987), used by the FoV filter's
-// line-of-sight test (DESIGN §9).
+// line-of-sight test (docs/fov_filter.md).
 //
 // Storage: occupied voxels are grouped in bricks of 8×8×8 voxels (a 512-bit mask each) kept in an
 // open-addressing hash table keyed by the brick coordinates, so memory is proportional to the
@@ -96,7 +96,7 @@ bool traverse_voxels(const Eigen::Vector3d& a, const Eigen::Vector3d& b, double 
 }
 
 struct OccupancyOptions {
-  double voxel_size_m = 0.2;  // voxel edge, m (DESIGN §9)
+  double voxel_size_m = 0.2;  // voxel edge, m (docs/fov_filter.md)
   /// Points with z below this (cloud frame, m) do not occupy (the ground rule); -inf keeps all.
   double min_z_m = -std::numeric_limits<double>::infinity();
   /// Beam-gap fill: a return at range r also occupies the voxels of its column within

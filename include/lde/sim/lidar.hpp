@@ -1,8 +1,8 @@
 #pragma once
-// LiDAR ray casting with Embree 3 (DESIGN §5): a static scene (the town, built once per sequence)
-// instanced into a per-frame scene with the moving actors; beams cast in parallel with std::thread,
-// one random stream per beam and results in fixed slots, so a scan does not depend on the thread
-// count.
+// LiDAR ray casting with Embree 3 (docs/simulator.md#the-lidar): a static scene (the town, built
+// once per sequence) instanced into a per-frame scene with the moving actors; beams cast in
+// parallel with std::thread, one random stream per beam and results in fixed slots, so a scan does
+// not depend on the thread count.
 
 #include <Eigen/Geometry>
 #include <cstdint>

@@ -1,7 +1,8 @@
 #pragma once
-// The simulator's domain presets (DESIGN §5). The values are fixed by the design table so that no
-// one tunes the data to the method; values the table leaves open are chosen here once, with a
-// comment, and documented in docs/results.md ("Simulator").
+// The simulator's domain presets (docs/simulator.md#presets). The values are fixed so that no one
+// tunes the data to the method; those that neither the paper nor the imitated dataset gives are
+// chosen here once, with a comment, marked * in docs/simulator.md and measured in
+// docs/results.md ("Simulator").
 
 #include <array>
 #include <string>
@@ -30,7 +31,7 @@ struct Preset {
   std::string name;  // source, v2xsim, dair
   std::string role;
 
-  // Agents (DESIGN §5 table).
+  // Agents (docs/simulator.md#presets).
   int min_cavs = 2;  // connected vehicles including the learner
   int max_cavs = 5;
   bool roadside_unit = false;  // dair: one RSU at an intersection
@@ -46,7 +47,7 @@ struct Preset {
   /// falls below it. 0: the physical frame.
   double rsu_virtual_mount_m = 0.0;
 
-  // Pose noise on the broadcast poses of agents 1.. (dair: 0.2 m / 0.3°, DESIGN §5). The scan is
+  // Pose noise on the broadcast poses of agents 1.. (dair: 0.2 m / 0.3°). The scan is
   // cast from the true pose; the learner's own pose is exact (its labels live in its frame).
   double pose_noise_xy_m = 0.0;
   double pose_noise_yaw_deg = 0.0;

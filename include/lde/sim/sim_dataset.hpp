@@ -1,6 +1,6 @@
 #pragma once
-// The built-in simulator as a Dataset (DESIGN §4–5): frame i of (preset, seed) is made on the fly,
-// identically on every run and thread count. Sequence worlds (town, actors, the static Embree
+// The built-in simulator as a Dataset (docs/simulator.md): frame i of (preset, seed) is made on the
+// fly, identically on every run and thread count. Sequence worlds (town, actors, the static Embree
 // scene) are cached; each frame builds a small scene of the moving actors on top.
 
 #include <cstdint>
@@ -17,7 +17,7 @@
 namespace lde::sim {
 
 struct SimOptions {
-  std::string preset = "source";  // source | v2xsim | dair (DESIGN §5)
+  std::string preset = "source";  // source | v2xsim | dair (docs/simulator.md)
   std::uint64_t seed = 0;         // sequences differ by (preset, seed, sequence index)
   int sequences = 40;             // split 8:1:1 by sequence
   int frames_per_sequence = 25;   // at 10 Hz (2.5 s)

@@ -38,7 +38,7 @@ struct SplitSummary {
 
 struct SummaryOptions {
   std::size_t max_frames = 0;    // per split, evenly spaced; 0 = every frame
-  std::uint32_t min_points = 1;  // "seen": at least this many points (DESIGN §11)
+  std::uint32_t min_points = 1;  // "seen": at least this many points (docs/evaluation.md)
   ProgressOptions progress;
 };
 

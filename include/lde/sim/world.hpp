@@ -1,8 +1,8 @@
 #pragma once
-// The procedural world of one sequence (DESIGN §5): a town (road grid, sidewalks with curbs,
-// buildings with gaps, trees, poles), actors (moving traffic on the green axis, queues at the red
-// lights, parked cars, pedestrians on the sidewalks) with straight-lane motion, and the agents
-// (CAVs within 70 m of the learner, a roadside unit for dair). Everything follows from
+// The procedural world of one sequence (docs/simulator.md#the-world): a town (road grid, sidewalks
+// with curbs, buildings with gaps, trees, poles), actors (moving traffic on the green axis, queues
+// at the red lights, parked cars, pedestrians on the sidewalks) with straight-lane motion, and the
+// agents (CAVs within 70 m of the learner, a roadside unit for dair). Everything follows from
 // (preset, seed, sequence).
 
 #include <Eigen/Geometry>
@@ -18,7 +18,7 @@
 
 namespace lde::sim {
 
-inline constexpr double kFrameRateHz = 10.0;  // frames within a sequence (DESIGN §5)
+inline constexpr double kFrameRateHz = 10.0;  // frames within a sequence (docs/simulator.md)
 
 /// An axis-aligned building footprint with its height (metres, world frame).
 struct Building {
