@@ -28,7 +28,7 @@
 
 namespace {
 
-const lde::core::BevRange kRange{-51.2, 51.2, -51.2, 51.2};  // source / v2xsim (DESIGN §5)
+const lde::core::BevRange kRange{-51.2, 51.2, -51.2, 51.2};  // source / v2xsim (docs/simulator.md)
 
 /// Frame `i` of the built-in `source` simulator (generated on the fly, deterministic): the
 /// learner's 64-beam scan and its ground truth in the learner's frame.

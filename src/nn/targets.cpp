@@ -1,4 +1,5 @@
-// Anchors, target assignment, the residual box coder, losses and post-processing (DESIGN §6).
+// Anchors, target assignment, the residual box coder, losses and post-processing
+// (docs/detector.md).
 #include <algorithm>
 #include <cmath>
 #include <numbers>

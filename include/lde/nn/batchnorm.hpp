@@ -1,7 +1,7 @@
 #pragma once
-// BatchNorm beyond LibTorch's module: statistics as an exact average (AdaBN, Li et al. 2016; DESIGN
-// §10 `adabn`), and statistics over the ranks of a data-parallel run (SyncBN, as PyTorch's
-// SyncBatchNorm, which has no CPU path there).
+// BatchNorm beyond LibTorch's module: statistics as an exact average (AdaBN, Li et al. 2016;
+// `adabn` in docs/methods.md), and statistics over the ranks of a data-parallel run (SyncBN, as
+// PyTorch's SyncBatchNorm, which has no CPU path there).
 
 #include <functional>
 

@@ -1,7 +1,8 @@
 #pragma once
-// Checkpoints (DESIGN §6): the model's parameters and buffers, the config that built it, a format
-// version and — for training checkpoints — the training state (Adam state, epoch, step, RNG).
-// One LibTorch archive, written atomically (temporary file + rename).
+// Checkpoints (docs/formats.md#checkpoints-lde-train-lde-train-cp): the model's parameters and
+// buffers, the config that built it, a format version and — for training checkpoints — the training
+// state (Adam state, epoch, step, RNG). One LibTorch archive, written atomically (temporary file +
+// rename).
 
 #include <cstdint>
 #include <filesystem>

@@ -1,5 +1,5 @@
 #pragma once
-// The detector profile (DESIGN §6): pillarization, network, anchors, targets, losses,
+// The detector profile (docs/detector.md): pillarization, network, anchors, targets, losses,
 // post-processing and training settings of a PointPillars model. Loaded from
 // configs/profiles/<name>.yaml, validated on load (a bad value throws ConfigError naming the key),
 // and saved inside every checkpoint.
@@ -13,7 +13,7 @@ namespace lde::nn {
 
 /// Pillarization (Lang et al., OpenPCDet pointpillar.yaml).
 struct PillarOptions {
-  double voxel_size_m = 0.4;       // pillar edge in x and y; profile (DESIGN §6)
+  double voxel_size_m = 0.4;       // pillar edge in x and y; profile (docs/detector.md#profiles)
   double z_min_m = -3.0;           // vertical extent of a pillar, sensor frame (OpenPCDet/OpenCOOD)
   double z_max_m = 1.0;            //   points outside [z_min, z_max) are dropped
   int max_points_per_pillar = 32;  // Lang et al. / OpenPCDet MAX_POINTS_PER_VOXEL
@@ -23,7 +23,7 @@ struct PillarOptions {
 
 /// Pillar feature net: Linear(10 -> C₀, no bias) → BatchNorm1d → ReLU → max over the pillar's points.
 struct PfnOptions {
-  int out_channels = 64;  // C₀; profile (DESIGN §6)
+  int out_channels = 64;  // C₀; profile (docs/detector.md#profiles)
 };
 
 /// SECOND-style 2-D backbone (OpenPCDet BaseBEVBackbone).
@@ -48,12 +48,12 @@ struct AnchorOptions {
   double width_m = 1.6;     // vehicle anchor w
   double height_m = 1.56;   // vehicle anchor h
   double z_center_m = -1.0; // anchor centre height, sensor frame (OpenCOOD point_pillar anchor z)
-  std::vector<double> rotations_rad{0.0, std::numbers::pi / 2};  // DESIGN §6: yaw 0 and π/2
+  std::vector<double> rotations_rad{0.0, std::numbers::pi / 2};  // yaw 0 and π/2 (OpenPCDet)
 };
 
 /// Anchor ↔ ground-truth matching by rotated BEV IoU (OpenPCDet AxisAlignedTargetAssigner, rotated).
 struct TargetOptions {
-  double pos_iou = 0.6;   // IoU ≥ this: positive (DESIGN §6)
+  double pos_iou = 0.6;   // IoU ≥ this: positive (OpenPCDet Car)
   double neg_iou = 0.45;  // IoU < this with every box: negative; between: ignored
   bool force_best_anchor = true;  // each GT's best anchor is positive even below pos_iou
 };

@@ -1,5 +1,5 @@
 #pragma once
-// The collaborative-perception model (DESIGN §7, paper §IV-A/B), OpenCOOD-style intermediate
+// The collaborative-perception model (docs/detector.md, paper §IV-A/B), OpenCOOD-style intermediate
 // fusion on PointPillars:
 //
 //   every agent i:  cloud_i ──pillarize──► Φ_Enc (shared weights) ──► F_i   (own grid)

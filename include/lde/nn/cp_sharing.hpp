@@ -1,6 +1,6 @@
 #pragma once
-// The feature-sharing planner (comm, DESIGN §8) between the CP model's encode() and fuse(): per
-// frame it computes every CAV's link (eq. 3), hands the utility maps and features to
+// The feature-sharing planner (comm, docs/sharing.md) between the CP model's encode() and fuse():
+// per frame it computes every CAV's link (eq. 3), hands the utility maps and features to
 // comm::share_features (plan under T, encode, decode), puts what the learner received back into
 // the maps (the decoded features: exact for fp32, fp16-rounded for fp16) and returns the keep
 // masks S_i. Every frame's accounting (rate, bytes, cells, latency, utility per CAV) is kept for

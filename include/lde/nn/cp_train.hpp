@@ -1,6 +1,6 @@
 #pragma once
-// Training the collaborative-perception model (DESIGN §7) on multi-agent frames with the ground
-// truth in the learner's frame. By default the ground truth is what ANY agent sees
+// Training the collaborative-perception model (docs/detector.md) on multi-agent frames with the
+// ground truth in the learner's frame. By default the ground truth is what ANY agent sees
 // (lde::eval::learner_ground_truth with VisibleTo::any): the CP model is meant to find objects the
 // learner alone cannot.
 //

@@ -1,10 +1,11 @@
 #pragma once
-// Data-parallel training across processes and machines (DESIGN §13): c10d's ProcessGroupGloo from
-// Debian's LibTorch, a rendezvous as torchrun's (a TCPStore on rank 0 at MASTER_ADDR:MASTER_PORT),
-// DistributedSampler shards of the epoch, parameters broadcast from rank 0, gradients averaged in
-// buckets after backward (as DDP's reducer, without the overlap), a timeout on every collective.
-// The c10d and Gloo headers stay in distributed.cpp: a build without libgloo-dev still compiles
-// this header, and constructing a Distributed then throws a UsageError that says so.
+// Data-parallel training across processes and machines (docs/distributed.md): c10d's
+// ProcessGroupGloo from Debian's LibTorch, a rendezvous as torchrun's (a TCPStore on rank 0 at
+// MASTER_ADDR:MASTER_PORT), DistributedSampler shards of the epoch, parameters broadcast from rank
+// 0, gradients averaged in buckets after backward (as DDP's reducer, without the overlap), a
+// timeout on every collective. The c10d and Gloo headers stay in distributed.cpp: a build without
+// libgloo-dev still compiles this header, and constructing a Distributed then throws a UsageError
+// that says so.
 //
 // BatchNorm: by default the trainers normalise by the statistics of all ranks' batches together
 // (SyncBN, lde/nn/batchnorm.hpp: two small all-reduces per BN layer and step), so a run of N ranks

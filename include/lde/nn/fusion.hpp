@@ -1,5 +1,5 @@
 #pragma once
-// Attention fusion of the agents' BEV features on the learner's grid (DESIGN §7, paper §IV-B
+// Attention fusion of the agents' BEV features on the learner's grid (docs/detector.md, paper §IV-B
 // "Feature Fusion and Detection"): F_fuse = FFN(Σ_i W_i ⊙ F_i).
 //
 // Per BEV location, multi-head attention across the agents present there: the learner (agent 0)

@@ -1,7 +1,8 @@
 #pragma once
-// Pillarization in plain C++ (DESIGN §6): points -> pillars with the 10 decorations, multi-threaded,
-// no torch op per point. The BEV grid (DESIGN §3): row j along y, column k along x; cell (j, k) has
-// centre (x_min + (k+½)·res, y_min + (j+½)·res).
+// Pillarization in plain C++ (docs/detector.md#pointpillars): points -> pillars with the 10
+// decorations, multi-threaded, no torch op per point. The BEV grid
+// (docs/architecture.md#conventions): row j along y, column k along x; cell (j, k) has centre
+// (x_min + (k+½)·res, y_min + (j+½)·res).
 
 #include <cstdint>
 #include <span>

@@ -1,5 +1,5 @@
 #pragma once
-// PointPillars in LibTorch (DESIGN §6), split as the collaborative model needs it (DESIGN §7):
+// PointPillars in LibTorch (docs/detector.md), split as the collaborative model needs it:
 //
 //   encoder Φ_Enc  = PillarVFE ("vfe") → scatter to BEV → BaseBEVBackbone ("backbone_2d")
 //                    PillarBatch  ->  F: B×C×H'×W' float32 on the output grid (pillar grid / 2)
@@ -134,7 +134,7 @@ class AnchorHeadImpl : public torch::nn::Module {
 };
 TORCH_MODULE(AnchorHead);
 
-/// Φ_Util (DESIGN §7): max over anchors and classes of sigmoid(class logits): B×H'×W' in [0, 1].
+/// Φ_Util (paper §IV-A): max over anchors and classes of sigmoid(class logits): B×H'×W' in [0, 1].
 torch::Tensor utility_map(const HeadOutput& out);
 
 // ---------------------------------------------------------------------------------------------

@@ -1,5 +1,5 @@
 #pragma once
-// Projection of agents' BEV maps into the learner's grid (DESIGN §7, paper §IV-A).
+// Projection of agents' BEV maps into the learner's grid (docs/detector.md, paper §IV-A).
 //
 // Every agent computes its BEV features F_i (and utility map D_i) on its OWN grid: the same
 // BevRange and shape as the learner's, but in its own sensor frame. To fuse, each map is warped
@@ -8,12 +8,12 @@
 // with affine_grid + grid_sample's bilinear sampling (zeros outside; on the CPU the same taps run
 // as a channels-last kernel of our own). Roll, pitch and z are ignored: BEV maps are upright.
 //
-// Grid convention (DESIGN §3, lde::nn::BevGrid): H×W cells of res metres from (x_min, y_min); row j
-// along y, column k along x; cell (j, k) has centre (x_min + (k+½)·res, y_min + (j+½)·res).
-// With align_corners = false, grid_sample's normalised coordinate u ∈ [-1, 1] of the width axis
-// is exactly the affine map u = 2·(x − x_min)/(W·res) − 1 (cell centres at
-// u = (2k+1)/W − 1), and likewise v for y over the rows; the warp matrix below is derived in
-// that normalised space.
+// Grid convention (docs/architecture.md#conventions, lde::nn::BevGrid): H×W cells of res metres
+// from (x_min, y_min); row j along y, column k along x; cell (j, k) has centre (x_min + (k+½)·res,
+// y_min + (j+½)·res). With align_corners = false, grid_sample's normalised coordinate u ∈ [-1, 1]
+// of the width axis is exactly the affine map u = 2·(x − x_min)/(W·res) − 1 (cell centres at
+// u = (2k+1)/W − 1), and likewise v for y over the rows; the warp matrix below is derived in that
+// normalised space.
 
 #include <torch/torch.h>
 

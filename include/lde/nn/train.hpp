@@ -1,7 +1,7 @@
 #pragma once
-// Training a PointPillars detector (DESIGN §6, §13): Adam, augmentation, a loader that prepares the
-// next batch while the step runs, seeded, progress with loss and ETA, NaN/Inf guard, atomic
-// checkpoints with the training state, resume, clean stop on request (Ctrl-C).
+// Training a PointPillars detector (docs/detector.md#training): Adam, augmentation, a loader that
+// prepares the next batch while the step runs, seeded, progress with loss and ETA, NaN/Inf guard,
+// atomic checkpoints with the training state, resume, clean stop on request (Ctrl-C).
 
 #include <atomic>
 #include <cstdint>
