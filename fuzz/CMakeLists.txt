@@ -1,5 +1,5 @@
-# Fuzz harnesses: fuzz/fuzz_<name>.cpp feeds one reader of outside bytes (DESIGN §13: bad input is
-# an lde::Error, never a crash). Two builds of the same sources:
+# Fuzz harnesses: fuzz/fuzz_<name>.cpp feeds one reader of outside bytes (docs/reliability.md: bad
+# input is an lde::Error, never a crash). Two builds of the same sources:
 #   - LDE_BUILD_FUZZ=ON (clang, scripts/fuzz.sh): libFuzzer binaries fuzz_<name> with ASan+UBSan;
 #   - the tests (any compiler): fuzz_regress_<name>, the harness behind standalone_main.cpp, run in
 #     CTest over the committed corpus (corpus/<name>) and every crash input found (crashes/<name>).

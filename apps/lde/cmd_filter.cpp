@@ -1,4 +1,4 @@
-// lde filter: the FoV-based pseudo-label filter (paper §IV-C, DESIGN §9, docs/fov_filter.md) over a
+// lde filter: the FoV-based pseudo-label filter (paper §IV-C, docs/fov_filter.md) over a
 // labels file (detections JSON, learner frame), using each frame's learner cloud from --data.
 // Writes the surviving labels (unshrunken, every extra key kept) and prints what each rule removed.
 #include <CLI/CLI.hpp>
@@ -20,7 +20,7 @@
 namespace {
 
 struct FilterArgs : lde::cli::DataArgs {
-  FilterArgs() { split = "train"; }  // the adaptation split (DESIGN §5)
+  FilterArgs() { split = "train"; }  // the adaptation split (docs/simulator.md)
   std::string labels;
   std::string out;
   bool no_shrink = false, no_los = false, no_los_boxes = false, no_los_points = false;

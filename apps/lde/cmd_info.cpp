@@ -75,7 +75,7 @@ lde::cli::Register reg{
                      "At most N evenly spaced frames per split (0: all)")
           ->capture_default_str();
       app.add_option("--min-points", a->min_points,
-                     "An object is seen with at least K points (DESIGN §11)")
+                     "An object is seen with at least K points (docs/evaluation.md)")
           ->capture_default_str()
           ->check(CLI::PositiveNumber);
       app.add_flag("--json", a->json, "Print JSON instead of text");

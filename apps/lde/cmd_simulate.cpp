@@ -1,6 +1,6 @@
-// lde simulate: make a dataset with the built-in simulator (DESIGN §5) and write it in the native
-// format. The files equal the frames `--data sim:PRESET:SEED` makes on the fly (same preset, seed
-// and size), on any thread count.
+// lde simulate: make a dataset with the built-in simulator (docs/simulator.md) and write it in the
+// native format. The files equal the frames `--data sim:PRESET:SEED` makes on the fly (same preset,
+// seed and size), on any thread count.
 #include <CLI/CLI.hpp>
 #include <cstdio>
 #include <optional>
@@ -29,7 +29,8 @@ lde::cli::Register reg{
     "Simulate a multi-agent LiDAR dataset (presets source, v2xsim, dair) in the native format",
     [](CLI::App& app) {
       auto a = std::make_shared<SimulateArgs>();
-      app.add_option("--preset", a->preset, "Domain preset: source, v2xsim, dair (DESIGN §5)")
+      app.add_option("--preset", a->preset,
+                     "Domain preset: source, v2xsim, dair (docs/simulator.md)")
           ->capture_default_str();
       app.add_option(
           "--sequences", a->sequences,

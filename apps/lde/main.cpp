@@ -21,7 +21,8 @@ std::vector<CommandSpec>& registry() {
 
 namespace {
 
-// Exit codes (DESIGN §13): 0 ok, 1 internal error, 2 usage / configuration, 3 bad data.
+// Exit codes (docs/architecture.md#errors-and-exit-codes): 0 ok, 1 internal error, 2 usage /
+// configuration, 3 bad data.
 constexpr int kExitInternal = 1;
 constexpr int kExitUsage = 2;
 constexpr int kExitData = 3;

@@ -1,7 +1,7 @@
-# The paper's full matrix on the simulator (Tables I–V, DESIGN §12): both target domains at the
-# presets' default size (30 sequences × 25 frames each), both setups, all ten methods, three seeds,
-# the ablations, the budget sweep with T = 10 and 30 ms added, and the τ × ε grid. Duration on
-# 2 cores: see docs/results.md (tens of hours; it resumes where it stopped, so run it in pieces
+# The paper's full matrix on the simulator (Tables I–V, docs/experiments.md): both target domains at
+# the presets' default size (30 sequences × 25 frames each), both setups, all ten methods, three
+# seeds, the ablations, the budget sweep with T = 10 and 30 ms added, and the τ × ε grid. Duration
+# on 2 cores: see docs/results.md (tens of hours; it resumes where it stopped, so run it in pieces
 # with --max-minutes).
 name: paper
 profile: quick

@@ -1,8 +1,8 @@
-# PointPillars profile `paper` (the paper's tables (OpenCOOD point_pillar)). DESIGN §6; every key is optional (defaults in
-# include/lde/nn/config.hpp) and validated on load.
+# PointPillars profile `paper` (the paper's tables (OpenCOOD point_pillar)). docs/detector.md; every
+# key is optional (defaults in include/lde/nn/config.hpp) and validated on load.
 name: paper
 pillar:
-  voxel_size_m: 0.4          # pillar edge (DESIGN §6 profile table)
+  voxel_size_m: 0.4          # pillar edge (docs/detector.md#profiles)
   z_min_m: -3.0               # vertical extent, sensor frame (OpenPCDet / OpenCOOD)
   z_max_m: 1.0
   max_points_per_pillar: 32   # Lang et al.

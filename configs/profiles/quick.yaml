@@ -1,8 +1,8 @@
-# PointPillars profile `quick` (the README demo and the 2-core acceptance run). DESIGN §6; every key is optional (defaults in
-# include/lde/nn/config.hpp) and validated on load.
+# PointPillars profile `quick` (the README demo and the 2-core acceptance run). docs/detector.md;
+# every key is optional (defaults in include/lde/nn/config.hpp) and validated on load.
 name: quick
 pillar:
-  voxel_size_m: 0.8          # pillar edge (DESIGN §6 profile table)
+  voxel_size_m: 0.8          # pillar edge (docs/detector.md#profiles)
   z_min_m: -3.0               # vertical extent, sensor frame (OpenPCDet / OpenCOOD)
   z_max_m: 1.0
   max_points_per_pillar: 32   # Lang et al.

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # lde labels / lde adapt end to end on the tiny profile: a source detector and a CP model trained
 # for a few steps, then every method's labels and adaptation on a small v2xsim domain, resume, the
-# per-epoch record; and the errors (exit codes of DESIGN §13, no half-written output).
+# per-epoch record; and the errors (exit codes of docs/architecture.md, no half-written output).
 set -uo pipefail
 lde=$1
 T=$(mktemp -d)

@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 # lde experiment's executors besides the default: --jobs 2 (worker processes) gives the same
-# results.json as one by one; --executor slurm (DESIGN §12) against a stand-in sbatch (lib/fake_sbatch.sh, which
-# runs each job as it is submitted): one job per stage to run, each depending (afterok) on the jobs
-# of its inputs, a last job writing the tables; the results equal a local run's; submitting again
-# submits only the report; --only-stage refuses a stage whose inputs are missing. A real Slurm
-# (slurmctld + slurmd + munge on this machine) is the opt-in tests/cli/nn_slurm_real.sh.
+# results.json as one by one; --executor slurm (docs/experiments.md#executors) against a stand-in
+# sbatch (lib/fake_sbatch.sh, which runs each job as it is submitted): one job per stage to run,
+# each depending (afterok) on the jobs of its inputs, a last job writing the tables; the results
+# equal a local run's; submitting again submits only the report; --only-stage refuses a stage whose
+# inputs are missing. A real Slurm (slurmctld + slurmd + munge on this machine) is the opt-in
+# tests/cli/nn_slurm_real.sh.
 set -uo pipefail
 lde=$1
 here=$(cd "$(dirname "$0")" && pwd)

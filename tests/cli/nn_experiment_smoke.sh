@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# lde experiment end to end (DESIGN §12): the tiny experiment config produces every table,
+# lde experiment end to end (docs/experiments.md): the tiny experiment config produces every table,
 # results.json and a report with its pictures; a rerun recomputes nothing; a corrupted artefact is
 # detected and recomputed; a run killed (-9) at a random moment resumes and ends with the same
 # results.json; a bad config is reported with its key and line before any work.

@@ -1,7 +1,7 @@
 // lde detect: run a trained PointPillars (--model) or collaborative-perception model (--cp-model)
 // on a dataset split and write detections JSON (include/lde/io/detections.hpp). With a CP model
-// the CAVs share features through the planner (--share, --budget-ms; DESIGN §8) and every frame
-// records what went over the air; `--share late` fuses the single-agent detections instead.
+// the CAVs share features through the planner (--share, --budget-ms; docs/sharing.md) and every
+// frame records what went over the air; `--share late` fuses the single-agent detections instead.
 // Also installs the model predictor of `lde eval --model`.
 #include <CLI/CLI.hpp>
 #include <cmath>

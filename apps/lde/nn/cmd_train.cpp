@@ -1,5 +1,6 @@
-// lde train: pretrain the learner's single-agent PointPillars on a dataset split (DESIGN §6): the
-// learner's own cloud and its ground truth (DESIGN §11 rule). Ctrl-C saves and exits cleanly.
+// lde train: pretrain the learner's single-agent PointPillars on a dataset split
+// (docs/detector.md): the learner's own cloud and its ground truth (docs/evaluation.md). Ctrl-C
+// saves and exits cleanly.
 #include "../command.hpp"
 #include "lde/core/log.hpp"
 #include "lde/data/open.hpp"

@@ -1,5 +1,5 @@
-// lde train-cp: train the collaborative-perception model (DESIGN §7) on multi-agent frames, the
-// ground truth in the learner's frame (by default what any agent sees), with random sparse keep
+// lde train-cp: train the collaborative-perception model (docs/detector.md) on multi-agent frames,
+// the ground truth in the learner's frame (by default what any agent sees), with random sparse keep
 // masks (Where2comm). May start from a single-agent checkpoint (--init). Ctrl-C saves and exits.
 #include "../command.hpp"
 #include "lde/core/log.hpp"
