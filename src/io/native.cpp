@@ -387,7 +387,8 @@ void write_native_dataset(const core::Dataset& dataset, const fs::path& dir,
     for (const auto& name : dataset.split_names()) {
       const std::vector<std::size_t> idx = dataset.split(name);
       // A split that is a union of whole sequences is written as those sequences (the normal
-      // case, DESIGN §5); anything else as frame positions, so that any split round-trips.
+      // case: 8:1:1 by sequence, docs/simulator.md); anything else as frame positions, so that any
+      // split round-trips.
       std::vector<std::string> seqs;
       std::set<std::string> seq_set;
       for (std::size_t i : idx) {

@@ -17,8 +17,9 @@ struct DatasetInfo {
   BevRange bev_range;  // evaluation / detection range in the learner frame
 };
 
-/// The split names (DESIGN §5: 8:1:1 by sequence). `train` is the paper's *adaptation* split on
-/// the target domains ("adaptation" is accepted as its alias), and the pretraining split on source.
+/// The split names (8:1:1 by sequence, docs/simulator.md). `train` is the paper's *adaptation*
+/// split on the target domains ("adaptation" is accepted as its alias), and the pretraining split
+/// on source.
 const std::vector<std::string>& standard_splits();
 
 /// A source of frames: the simulator, the native format on disk, or a real-dataset reader.

@@ -36,9 +36,9 @@ namespace lde::io {
 
 enum class DairLabelSource { cooperative, vehicle, infrastructure };
 
-/// DAIR-V2X's LiDARs as DESIGN §5's `dair` preset describes them (vehicle: 40 beams +15°…−25°,
-/// 100 m, mount 1.9 m; roadside: 128 beams 0°…−40°, 120° horizontal FoV, 150 m, mount 6 m). The
-/// files do not say.
+/// DAIR-V2X's LiDARs as the simulator's `dair` preset describes them (docs/simulator.md#presets;
+/// vehicle: 40 beams +15°…−25°, 100 m, mount 1.9 m; roadside: 128 beams 0°…−40°, 120° horizontal
+/// FoV, 150 m, mount 6 m). The files do not say.
 core::LidarSpec dair_vehicle_lidar();
 core::LidarSpec dair_infrastructure_lidar();
 

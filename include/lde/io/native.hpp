@@ -1,5 +1,6 @@
 #pragma once
-// The native dataset format (DESIGN §4), versioned; field by field in docs/formats.md:
+// The native dataset format (docs/architecture.md#data-model), versioned; field by field in
+// docs/formats.md:
 //   DIR/dataset.yaml                          format, format_version, name, domain, bev_range,
 //                                             attributes (preset, seed, ...), splits (name ->
 //                                             {sequences: [...]} or {frames: [positions]}),

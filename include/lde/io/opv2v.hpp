@@ -37,12 +37,13 @@
 namespace lde::io {
 
 /// OPV2V's vehicle LiDAR (Xu et al., ICRA 2022: 64 channels, 120 m), with the vertical FoV and
-/// mount height of DESIGN §5's `source` preset (+2°…−24.9°, 1.9 m). The files do not say.
+/// mount height of the simulator's `source` preset (docs/simulator.md#presets: +2°…−24.9°, 1.9 m).
+/// The files do not say.
 core::LidarSpec opv2v_default_lidar();
 
 struct Opv2vOptions {
   core::LidarSpec lidar = opv2v_default_lidar();  // for every agent without an `lde` map
-  core::BevRange bev_range{};     // ±51.2 m: the paper's 256×256 map at 0.4 m (DESIGN §5)
+  core::BevRange bev_range{};     // ±51.2 m: the paper's 256×256 map at 0.4 m (docs/simulator.md)
   double tick_s = 0.05;           // s per timestamp unit: CARLA's fixed step in OpenCDA's recording
   bool count_points = true;       // count object points in the clouds (off: all zero)
 };

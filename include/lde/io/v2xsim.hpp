@@ -26,14 +26,14 @@
 
 namespace lde::io {
 
-/// V2X-Sim 2.0's LiDAR as DESIGN §5's `v2xsim` preset describes it (32 beams, +10°…−30°, 70 m);
-/// the mount height is taken from each sensor's calibration.
+/// V2X-Sim 2.0's LiDAR as the simulator's `v2xsim` preset describes it (docs/simulator.md#presets:
+/// 32 beams, +10°…−30°, 70 m); the mount height is taken from each sensor's calibration.
 core::LidarSpec v2xsim_default_lidar();
 
 struct V2xSimOptions {
   std::string version;            // table folder; empty: the first of ROOT's folders with scene.json
   core::LidarSpec lidar = v2xsim_default_lidar();
-  core::BevRange bev_range{};     // ±51.2 m: the paper's 256×256 map at 0.4 m (DESIGN §5)
+  core::BevRange bev_range{};     // ±51.2 m: the paper's 256×256 map at 0.4 m (docs/simulator.md)
   int rsu_agent = 0;              // LIDAR_TOP_id_<k> of the roadside unit (V2X-Sim 2.0: 0); -1: none
   double timestamp_unit_s = 1e-6; // seconds per `timestamp` unit (nuScenes: microseconds)
   bool count_points = true;       // count object points in the clouds (off: all zero)
