@@ -1,6 +1,6 @@
 // lde eval: AP at BEV IoU 0.3/0.5/0.7, recall/precision, per distance band (docs/evaluation.md),
 // of predictions (--pred, or --model run on --data) against ground truth (--gt, or --data with
-// the visibility rule of DESIGN §11).
+// the visibility rule of docs/evaluation.md).
 #include <CLI/CLI.hpp>
 #include <cstdio>
 #include <fmt/format.h>
@@ -8,10 +8,10 @@
 
 #include "command.hpp"
 #include "data_args.hpp"
-#include "eval_inputs.hpp"
 #include "lde/comm/record.hpp"
 #include "lde/core/error.hpp"
 #include "lde/core/log.hpp"
+#include "lde/data/evaluation.hpp"
 #include "lde/data/open.hpp"
 #include "lde/eval/report.hpp"
 #include "lde/io/atomic_file.hpp"
@@ -25,9 +25,9 @@ struct EvalArgs : lde::cli::DataArgs {
   std::string pred;
   std::string model;
   std::string gt;
-  int min_points = 1;  // DESIGN §11
+  int min_points = 1;  // docs/evaluation.md
   std::string visible_to = "learner";
-  bool per_frame_sort = false;  // DESIGN §11: global sort by default
+  bool per_frame_sort = false;  // docs/evaluation.md: global sort by default
   bool labels = false;          // --pred is a label set: recall/precision only (Table II)
   std::optional<double> score_threshold;
   std::string json_out;
@@ -65,7 +65,7 @@ int run(const EvalArgs& a) {
   if (!a.gt.empty()) {
     gt_source = a.gt;
     gt = lde::io::read_detections(a.gt);
-    range = lde::cli::recorded_range(gt, a.gt);
+    range = lde::data::recorded_range(gt, a.gt);
     gt_protocol["source"] = a.gt;
     if (gt.extra.contains("ground_truth")) {
       for (const auto& [k, v] : gt.extra["ground_truth"].items()) gt_protocol[k] = v;
@@ -83,7 +83,8 @@ int run(const EvalArgs& a) {
     range = opt.range;
     indices = lde::core::split_indices(*dataset, a.split, a.limit);
     gt_source = a.data + " (split " + a.split + ")";
-    gt = lde::cli::ground_truth_set(*dataset, indices, opt, {{"data", a.data}, {"split", a.split}});
+    gt =
+        lde::data::ground_truth_set(*dataset, indices, opt, {{"data", a.data}, {"split", a.split}});
     gt_protocol["source"] = a.data;
     for (const auto& [k, v] : gt.extra["ground_truth"].items()) gt_protocol[k] = v;
   }
@@ -99,12 +100,13 @@ int run(const EvalArgs& a) {
     pred = lde::cli::model_predictor()({a.model, dataset.get(), a.data, a.split, indices});
   }
 
-  lde::cli::PairingOptions pairing;
+  lde::data::PairingOptions pairing;
   pairing.range = range;
   pairing.scores_optional = a.labels;
-  lde::cli::PairingStats stats;
-  const auto frames = lde::cli::pair_frames(pred, pred_source, gt, gt_source, pairing, stats);
-  if (a.labels && a.score_threshold && !stats.scored) {
+  const lde::data::PairingResult paired =
+      lde::data::pair_frames(pred, pred_source, gt, gt_source, pairing);
+  const std::vector<lde::eval::EvalFrame>& frames = paired.frames;
+  if (a.labels && a.score_threshold && !paired.scored) {
     throw lde::UsageError("--score-threshold: " + pred_source + " has labels without a score");
   }
 
@@ -115,18 +117,19 @@ int run(const EvalArgs& a) {
   lde::eval::EvalResult result;
   lde::eval::LabelQualityResult quality;
   if (a.labels) {
-    quality = lde::eval::evaluate_labels(frames, a.score_threshold, stats.scored);
+    quality = lde::eval::evaluate_labels(frames, a.score_threshold, paired.scored);
     std::fputs(lde::eval::format_label_quality(quality).c_str(), stdout);
   } else {
     result = lde::eval::evaluate(frames, opt);
     std::fputs(lde::eval::format_table(result).c_str(), stdout);
   }
   std::printf("ground truth: %s; predictions: %s\n", gt_source.c_str(), pred_source.c_str());
-  if (stats.frames_without_predictions || stats.dropped_out_of_range || stats.ignored_other_class) {
+  if (paired.frames_without_predictions || paired.dropped_out_of_range ||
+      paired.ignored_other_class) {
     std::printf(
         "%zu GT frames without a prediction entry (no detections); %zu predictions outside the "
         "BEV range dropped; %zu boxes of another class ignored\n",
-        stats.frames_without_predictions, stats.dropped_out_of_range, stats.ignored_other_class);
+        paired.frames_without_predictions, paired.dropped_out_of_range, paired.ignored_other_class);
   }
 
   // What went over the air, when the predictions come from `lde detect --cp-model --share P`.
@@ -142,15 +145,15 @@ int run(const EvalArgs& a) {
     protocol["class"] = pairing.cls;
     protocol["ground_truth"] = gt_protocol;
     protocol["bev_range"] =
-        range ? ordered_json(lde::cli::range_to_json(*range)) : ordered_json(nullptr);
+        range ? ordered_json(lde::data::range_to_json(*range)) : ordered_json(nullptr);
     protocol["predictions_outside_range"] =
         range ? "dropped (centre outside bev_range)" : "kept (no range known)";
     ordered_json j = a.labels ? lde::eval::to_json(quality, protocol) : lde::eval::to_json(result, protocol);
     j["inputs"] = {{"pred", pred_source},
                    {"gt", gt_source},
-                   {"frames_without_predictions", stats.frames_without_predictions},
-                   {"dropped_out_of_range", stats.dropped_out_of_range},
-                   {"ignored_other_class", stats.ignored_other_class}};
+                   {"frames_without_predictions", paired.frames_without_predictions},
+                   {"dropped_out_of_range", paired.dropped_out_of_range},
+                   {"ignored_other_class", paired.ignored_other_class}};
     if (!sharing.is_null()) j["sharing"] = sharing;
     lde::io::write_file_atomic(a.json_out, j.dump(1) + "\n");
     std::printf("wrote the figures to %s\n", a.json_out.c_str());

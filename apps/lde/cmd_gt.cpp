@@ -1,12 +1,13 @@
 // lde gt: the learner's ground truth of a dataset split as detections JSON (docs/formats.md),
-// with the visibility rule of DESIGN §11, for evaluating with other tools and for cross-checks.
+// with the visibility rule of docs/evaluation.md, for evaluating with other tools and for
+// cross-checks.
 #include <CLI/CLI.hpp>
 #include <cstdio>
 
 #include "command.hpp"
 #include "data_args.hpp"
-#include "eval_inputs.hpp"
 #include "lde/core/log.hpp"
+#include "lde/data/evaluation.hpp"
 #include "lde/data/open.hpp"
 #include "lde/io/detections.hpp"
 
@@ -14,7 +15,7 @@ namespace {
 
 struct GtArgs : lde::cli::DataArgs {
   GtArgs() { split = "test"; }
-  int min_points = 1;  // DESIGN §11: >= 1 point in the learner's own scan
+  int min_points = 1;  // docs/evaluation.md: >= 1 point in the learner's own scan
   std::string visible_to = "learner";
   std::string out;
 };
@@ -43,7 +44,7 @@ lde::cli::Register reg{
         opt.visible_to = lde::eval::visible_to_from_string(a->visible_to);
         opt.range = dataset->info().bev_range;
         const auto indices = lde::core::split_indices(*dataset, a->split, a->limit);
-        const auto set = lde::cli::ground_truth_set(
+        const auto set = lde::data::ground_truth_set(
             *dataset, indices, opt,
             {{"data", a->data}, {"split", a->split}, {"domain", dataset->info().domain}});
         lde::io::write_detections(set, a->out);

@@ -1,4 +1,4 @@
-#include "eval_inputs.hpp"
+#include "lde/data/evaluation.hpp"
 
 #include <fmt/format.h>
 
@@ -9,10 +9,13 @@
 #include "lde/core/log.hpp"
 #include "lde/core/progress.hpp"
 
-namespace lde::cli {
+namespace lde::data {
 
-nlohmann::json range_to_json(const core::BevRange& r) {
-  return {{"x_min", r.x_min}, {"x_max", r.x_max}, {"y_min", r.y_min}, {"y_max", r.y_max}};
+nlohmann::json range_to_json(const core::BevRange& range) {
+  return {{"x_min", range.x_min},
+          {"x_max", range.x_max},
+          {"y_min", range.y_min},
+          {"y_max", range.y_max}};
 }
 
 io::DetectionSet ground_truth_set(const core::Dataset& dataset,
@@ -66,15 +69,16 @@ std::optional<core::BevRange> recorded_range(const io::DetectionSet& gt,
   return r;
 }
 
-std::vector<eval::EvalFrame> pair_frames(const io::DetectionSet& pred,
-                                         const std::string& pred_source, const io::DetectionSet& gt,
-                                         const std::string& gt_source,
-                                         const PairingOptions& options, PairingStats& stats) {
+PairingResult pair_frames(const io::DetectionSet& pred, const std::string& pred_source,
+                          const io::DetectionSet& gt, const std::string& gt_source,
+                          const PairingOptions& options) {
+  PairingResult out;
   std::map<std::pair<std::string, int>, std::size_t> gt_pos;
   for (std::size_t i = 0; i < gt.frames.size(); ++i)
     gt_pos[{gt.frames[i].sequence, gt.frames[i].index}] = i;
 
-  std::vector<eval::EvalFrame> frames(gt.frames.size());
+  std::vector<eval::EvalFrame>& frames = out.frames;
+  frames.resize(gt.frames.size());
   std::vector<char> has_pred(gt.frames.size(), 0);
   bool all_scored = true;
   for (std::size_t i = 0; i < pred.frames.size(); ++i) {
@@ -90,16 +94,17 @@ std::vector<eval::EvalFrame> pair_frames(const io::DetectionSet& pred,
     for (std::size_t k = 0; k < pf.boxes.size(); ++k) {
       const auto& d = pf.boxes[k];
       if (!d.score && !options.scores_optional) {
-        throw DataError(pred_source, fmt::format("frames[{}].boxes[{}].score", i, k),
-                        "predictions need a score to be ranked for AP (a label set: lde eval --labels)");
+        throw DataError(
+            pred_source, fmt::format("frames[{}].boxes[{}].score", i, k),
+            "predictions need a score to be ranked for AP (a label set: lde eval --labels)");
       }
       if (!d.score) all_scored = false;
       if (d.cls != options.cls) {
-        ++stats.ignored_other_class;
+        ++out.ignored_other_class;
         continue;
       }
       if (options.range && !options.range->contains(d.box.x, d.box.y)) {
-        ++stats.dropped_out_of_range;
+        ++out.dropped_out_of_range;
         continue;
       }
       ef.detections.push_back(d.box);
@@ -109,27 +114,50 @@ std::vector<eval::EvalFrame> pair_frames(const io::DetectionSet& pred,
   if (!all_scored) {
     for (auto& f : frames) f.scores.clear();
   }
-  stats.scored = all_scored;
+  out.scored = all_scored;
   for (std::size_t i = 0; i < gt.frames.size(); ++i) {
-    if (!has_pred[i]) ++stats.frames_without_predictions;
+    if (!has_pred[i]) ++out.frames_without_predictions;
     for (const auto& d : gt.frames[i].boxes) {
       if (d.cls != options.cls) {
-        ++stats.ignored_other_class;
+        ++out.ignored_other_class;
         continue;
       }
       frames[i].gt.push_back(d.box);
     }
   }
-  if (stats.frames_without_predictions > 0) {
+  if (out.frames_without_predictions > 0) {
     log().info(
         "{} of {} ground-truth frames have no entry in {}: evaluated as frames without detections",
-        stats.frames_without_predictions, gt.frames.size(), pred_source);
+        out.frames_without_predictions, gt.frames.size(), pred_source);
   }
-  if (stats.ignored_other_class > 0) {
-    log().warn("{} boxes of a class other than '{}' were ignored", stats.ignored_other_class,
+  if (out.ignored_other_class > 0) {
+    log().warn("{} boxes of a class other than '{}' were ignored", out.ignored_other_class,
                options.cls);
   }
-  return frames;
+  return out;
 }
 
-}  // namespace lde::cli
+LearnerEvalFrames learner_eval_frames(const io::DetectionSet& predictions,
+                                      const core::Dataset& dataset,
+                                      const std::vector<std::size_t>& indices,
+                                      const eval::GroundTruthOptions& gt) {
+  LearnerEvalFrames out;
+  out.frames.reserve(indices.size());
+  out.sequences.reserve(indices.size());
+  for (std::size_t i : indices) {
+    const core::Frame f = dataset.frame(i);
+    out.sequences.push_back(f.sequence);
+    eval::EvalFrame e;
+    e.gt = eval::learner_ground_truth(f, gt);
+    if (const auto* fd = predictions.find(f.sequence, f.index)) {
+      for (const auto& b : fd->boxes) {
+        e.detections.push_back(b.box);
+        e.scores.push_back(b.score.value_or(1.0));
+      }
+    }
+    out.frames.push_back(std::move(e));
+  }
+  return out;
+}
+
+}  // namespace lde::data
