@@ -18,7 +18,7 @@ set(LDE_FUZZ_SOURCES_profile ${CMAKE_SOURCE_DIR}/src/nn/config.cpp)
 
 add_library(lde_fuzz_util STATIC fuzz_util.cpp)
 target_include_directories(lde_fuzz_util PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
-target_compile_definitions(lde_fuzz_util PUBLIC LDE_TEST_DATA_DIR="${CMAKE_SOURCE_DIR}/tests/data")
+target_compile_definitions(lde_fuzz_util PUBLIC LDE_TEST_DATA_DIR="${CMAKE_SOURCE_DIR}/tests/fixtures")
 target_compile_options(lde_fuzz_util PRIVATE ${LDE_WARNINGS} ${LDE_SANITIZE_FLAGS})
 target_link_libraries(lde_fuzz_util PUBLIC lde_core_module)
 

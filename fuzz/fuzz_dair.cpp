@@ -1,4 +1,4 @@
-// DAIR-V2X-C reader (io/dair.cpp): byte 0 picks one JSON file of tests/data/io/dair (the three
+// DAIR-V2X-C reader (io/dair.cpp): byte 0 picks one JSON file of tests/fixtures/io/dair (the three
 // data_info.json, calibrations, labels, the split file) and the label source; the rest of the
 // input replaces that file.
 #include "dataset_harness.hpp"

@@ -1,5 +1,5 @@
 // Native dataset (io/native.cpp): byte 0 picks dataset.yaml, a frame.json or a point file
-// (agent_<id>.bin) of tests/data/eval/tiny_native; the rest of the input replaces it.
+// (agent_<id>.bin) of tests/fixtures/eval/tiny_native; the rest of the input replaces it.
 #include "dataset_harness.hpp"
 #include "lde/io/native.hpp"
 

@@ -1,5 +1,5 @@
 // OPV2V reader (io/opv2v.cpp): byte 0 picks one of the agents' <timestamp>.yaml files of
-// tests/data/io/opv2v; the rest of the input replaces it. (The .pcd files go through fuzz_pcd.)
+// tests/fixtures/io/opv2v; the rest of the input replaces it. (The .pcd files go through fuzz_pcd.)
 #include "dataset_harness.hpp"
 #include "lde/io/opv2v.hpp"
 

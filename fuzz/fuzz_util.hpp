@@ -6,7 +6,7 @@
 // "internal error" (exit 1), so it aborts here and the fuzzer records it as a crash; ASan/UBSan
 // catch the rest.
 //
-// Readers that take a directory get a private copy of a tests/data fixture under a scratch
+// Readers that take a directory get a private copy of a tests/fixtures fixture under a scratch
 // directory (tmpfs when there is one); the input replaces one file of it, which is put back
 // after the run, so each input sees the fixture plus exactly one changed file.
 
@@ -22,7 +22,7 @@
 #include "lde/core/error.hpp"
 
 #ifndef LDE_TEST_DATA_DIR
-#error "LDE_TEST_DATA_DIR must name tests/data"
+#error "LDE_TEST_DATA_DIR must name tests/fixtures"
 #endif
 
 namespace lde::fuzz {
@@ -32,7 +32,7 @@ namespace fs = std::filesystem;
 /// This process's scratch directory, created on first use and removed at exit.
 const fs::path& scratch();
 
-/// Copies tests/data/<rel> (a file or a directory) to scratch()/<rel> the first time it is asked
+/// Copies tests/fixtures/<rel> (a file or a directory) to scratch()/<rel> the first time it is asked
 /// for; returns the copy.
 fs::path fixture_copy(const std::string& rel);
 

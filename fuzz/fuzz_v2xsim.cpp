@@ -1,5 +1,5 @@
 // V2X-Sim 2.0 reader (io/v2xsim.cpp): byte 0 picks one table (<version>/*.json) or one sweep
-// (sweeps/LIDAR_TOP_id_<k>/*.pcd.bin) of tests/data/io/v2xsim; the rest replaces that file.
+// (sweeps/LIDAR_TOP_id_<k>/*.pcd.bin) of tests/fixtures/io/v2xsim; the rest replaces that file.
 #include "dataset_harness.hpp"
 #include "lde/io/v2xsim.hpp"
 

@@ -1,4 +1,4 @@
-// Writes the seeds of fuzz/corpus (scripts/fuzz.sh --seeds): the tests/data fixtures, each dataset
+// Writes the seeds of fuzz/corpus (scripts/fuzz.sh --seeds): the tests/fixtures fixtures, each dataset
 // file prefixed with the byte by which its harness picks it (same listing as the harness), PCD
 // files in the two binary encodings (the fixtures are all ascii) and valid feature/request
 // packets prefixed with fuzz_packet's mode byte. Usage: fuzz_make_seeds <fuzz/corpus>.

@@ -9,7 +9,7 @@
 #                   (LDE_FUZZ_NICE: the harnesses' nice level, default 19 = idle CPU only)
 #     --parallel    run the harnesses at the same time (all at nice 19: they share the idle CPU)
 #     --no-build    use the harnesses already in build-fuzz/ (e.g. while another build runs there)
-#     --seeds       regenerate fuzz/corpus/* seeds from tests/data (fuzz_make_seeds) first
+#     --seeds       regenerate fuzz/corpus/* seeds from tests/fixtures (fuzz_make_seeds) first
 #     --minimize    afterwards, replace fuzz/corpus/<h> by a minimal set with the same coverage
 #     HARNESS       pcd packet detections profile native opv2v dair v2xsim checkpoint (default: all)
 # Per harness: build-fuzz/campaign/<h>.log (libFuzzer's output, final stats), new crash inputs in

@@ -80,7 +80,7 @@ if [[ $out == "$root" || $out == "$root"/* ]] && ! git -C "$root" check-ignore -
   echo "malformed.sh: --out $out is inside the source tree and not ignored by git" >&2
   exit 2
 fi
-data=$root/tests/data
+data=$root/tests/fixtures
 bin=$out/bin run=$out/run setup=$out/setup
 mkdir -p "$bin" "$run"
 cp "$lde" "$bin/lde.new" && mv "$bin/lde.new" "$bin/lde"
@@ -188,7 +188,7 @@ if ((need_setup)) && [[ ! -f $setup/done.$lde_sum ]]; then
 fi
 
 # --- The command per format and variant -------------------------------------------------------
-# Sets `tree` (fixture directory under tests/data copied to WORK, or empty) for a format.
+# Sets `tree` (fixture directory under tests/fixtures copied to WORK, or empty) for a format.
 tree_of() {
   case $1 in
     native) echo eval/tiny_native ;;

@@ -2,7 +2,7 @@
 """Generates malformed input files for scripts/malformed.sh (issue 15: ">= 1 000 generated malformed
 files per format through the CLI").
 
-Usage: malformed_gen.py FORMAT --count N --seed S --out DIR [--data tests/data] [--configs configs]
+Usage: malformed_gen.py FORMAT --count N --seed S --out DIR [--data tests/fixtures] [--configs configs]
                         [--models models] [--setup DIR]
 
 Writes DIR/inputs/<id>.<ext> and DIR/manifest.tsv, one line per file:
@@ -881,7 +881,7 @@ def main():
     p.add_argument("--count", type=int, default=1000)
     p.add_argument("--seed", type=int, default=15)
     p.add_argument("--out", required=True)
-    p.add_argument("--data", default=os.path.join(here, "..", "tests", "data"))
+    p.add_argument("--data", default=os.path.join(here, "..", "tests", "fixtures"))
     p.add_argument("--configs", default=os.path.join(here, "..", "configs"))
     p.add_argument("--models", default=os.path.join(here, "..", "models"))
     p.add_argument("--setup", default="", help="checkpoints and label files made by malformed.sh")

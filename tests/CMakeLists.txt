@@ -2,7 +2,7 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
-set(LDE_TEST_DATA_DIR ${CMAKE_CURRENT_SOURCE_DIR}/data)
+set(LDE_TEST_DATA_DIR ${CMAKE_CURRENT_SOURCE_DIR}/fixtures)
 
 function(lde_module_tests module)
   file(GLOB _s CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/*.cpp)
@@ -43,7 +43,7 @@ if(LDE_WITH_TORCH)
 endif()
 
 # The CLI end to end (smoke tests): tests/cli/*.sh, each run with the lde binary as $1 and the
-# fixture root tests/data as $2.
+# fixture root tests/fixtures as $2.
 file(GLOB _cli_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.sh)
 foreach(t IN LISTS _cli_tests)
   get_filename_component(_name ${t} NAME_WE)

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# lde gt / lde eval end to end on the fixtures of tests/data/eval: figures, exit codes, and that
+# lde gt / lde eval end to end on the fixtures of tests/fixtures/eval: figures, exit codes, and that
 # bad input names the file. Usage: eval_smoke.sh LDE_BINARY TESTS_DATA_DIR
 set -u
 LDE="$1"

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# lde convert / lde export / --data on the real-dataset fixtures of tests/data/io: exit codes,
+# lde convert / lde export / --data on the real-dataset fixtures of tests/fixtures/io: exit codes,
 # counts, and that an exported OPV2V tree has what OpenCOOD's loaders read (checked with PyYAML
 # where python3 has it). Usage: readers_smoke.sh LDE_BINARY TESTS_DATA_DIR
 set -u

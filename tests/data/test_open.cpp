@@ -1,4 +1,4 @@
-// Tests of the data module (tests/data/*.cpp -> test_data; fixtures live in tests/data/<module>/).
+// Tests of the data module (tests/data/*.cpp -> test_data; fixtures: tests/fixtures/<module>/).
 #include <gtest/gtest.h>
 
 #include <filesystem>

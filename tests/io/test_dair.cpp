@@ -1,4 +1,4 @@
-// DAIR-V2X-C reader on the hand-made fixture tests/data/io/dair (written by its make_fixture.py
+// DAIR-V2X-C reader on the hand-made fixture tests/fixtures/io/dair (written by its make_fixture.py
 // from the devkit's documented layout; the values checked here are the ones chosen there).
 #include <gtest/gtest.h>
 

@@ -1,4 +1,4 @@
-// OPV2V / V2XSet reader (hand-written fixture tests/data/io/opv2v, see its README) and the OPV2V
+// OPV2V / V2XSet reader (hand-written fixture tests/fixtures/io/opv2v, see its README) and the OPV2V
 // exporter (round trip of hand-built frames).
 #include <gtest/gtest.h>
 

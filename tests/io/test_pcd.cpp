@@ -1,4 +1,4 @@
-// PCD reader/writer: hand-written fixtures (tests/data/io/pcd), files encoded here byte by byte from
+// PCD reader/writer: hand-written fixtures (tests/fixtures/io/pcd), files encoded here byte by byte from
 // the PCL format documentation (binary: row-major records; binary_compressed: two little-endian
 // uint32 sizes, then LZF of the column-major data), and our own writer.
 #include <gtest/gtest.h>

@@ -1,4 +1,4 @@
-// V2X-Sim 2.0 reader on the hand-made fixture tests/data/io/v2xsim (written by its make_fixture.py
+// V2X-Sim 2.0 reader on the hand-made fixture tests/fixtures/io/v2xsim (written by its make_fixture.py
 // from the nuScenes schema; the values checked here are the ones chosen there).
 #include <gtest/gtest.h>
 
