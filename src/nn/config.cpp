@@ -1,16 +1,17 @@
 #include "lde/nn/config.hpp"
 
 #include <fmt/format.h>
+#include <unistd.h>
 #include <yaml-cpp/yaml.h>
 
 #include <cmath>
 #include <cstdlib>
 #include <fstream>
-#include <set>
 #include <sstream>
-#include <unistd.h>
 
 #include "lde/core/error.hpp"
+#include "lde/io/options_yaml.hpp"
+#include "lde/nn/options.hpp"
 
 namespace lde::nn {
 
@@ -78,7 +79,8 @@ void validate(const DetectorConfig& c, const std::string& src) {
           "needs one per block");
   int cumulative = 1;
   for (std::size_t i = 0; i < n; ++i) {
-    const std::string idx = fmt::format("[{}]", i);  // not "[" + to_string: GCC 12 -Wstringop-overflow false positive
+    const std::string idx =
+        fmt::format("[{}]", i);  // not "[" + to_string: GCC 12 -Wstringop-overflow false positive
     require(b.layer_nums[i] >= 0, src, "backbone.layer_nums" + idx, "must be >= 0");
     require(b.layer_strides[i] >= 1, src, "backbone.layer_strides" + idx, "must be >= 1");
     require(b.num_filters[i] >= 1, src, "backbone.num_filters" + idx, "must be >= 1");
@@ -99,7 +101,8 @@ void validate(const DetectorConfig& c, const std::string& src) {
   require(finite(a.height_m) && a.height_m > 0, src, "anchor.height_m", "must be > 0");
   require(finite(a.z_center_m), src, "anchor.z_center_m", "must be finite");
   require(!a.rotations_rad.empty(), src, "anchor.rotations_rad", "needs at least one rotation");
-  for (double r : a.rotations_rad) require(finite(r), src, "anchor.rotations_rad", "must be finite");
+  for (double r : a.rotations_rad)
+    require(finite(r), src, "anchor.rotations_rad", "must be finite");
   const auto& t = c.target;
   require(t.pos_iou > 0 && t.pos_iou <= 1, src, "target.pos_iou", "must be in (0, 1]");
   require(t.neg_iou >= 0 && t.neg_iou <= t.pos_iou, src, "target.neg_iou",
@@ -137,51 +140,100 @@ void validate(const DetectorConfig& c, const std::string& src) {
           "train.augment.scale_min", "needs 0 < scale_min <= scale_max < 10");
 }
 
-namespace {
+// The profile's fields, in the order to_yaml writes them. The bounds are those validate() checks
+// field by field (it still runs after reading, for the checks across fields).
+void describe(opt::Fields<PillarOptions>& f) {
+  using O = PillarOptions;
+  f("voxel_size_m", &O::voxel_size_m, "pillar edge in x and y, m").gt(0);
+  f("z_min_m", &O::z_min_m, "lowest point of a pillar, m, sensor frame");
+  f("z_max_m", &O::z_max_m, "points at or above this are dropped, m, sensor frame");
+  f("max_points_per_pillar", &O::max_points_per_pillar, "OpenPCDet MAX_POINTS_PER_VOXEL")
+      .ge(1)
+      .le(1024);
+  f("max_pillars", &O::max_pillars, "pillars per frame (OpenCOOD max_voxel_train)").ge(1);
+  f("threads", &O::threads, "pillarization threads; 0 = hardware threads").ge(0);
+}
 
-// Reads a YAML map into struct fields, rejecting unknown keys and values of the wrong type.
-class MapReader {
- public:
-  MapReader(const YAML::Node& node, std::string prefix, const std::string& source)
-      : node_(node), prefix_(std::move(prefix)), source_(source) {
-    if (node_ && !node_.IsMap()) throw ConfigError(source_, prefix_.empty() ? "<root>" : prefix_, "must be a map");
-  }
-  ~MapReader() noexcept(false) {
-    if (std::uncaught_exceptions() > 0 || !node_) return;
-    for (const auto& kv : node_) {
-      // A complex key (`? {a: 1}: 2`) has no string form (as<> threw YAML::BadConversion; found by
-      // fuzz_profile).
-      if (!kv.first.IsScalar()) throw ConfigError(source_, full("?"), "a key must be a plain name");
-      const std::string key = kv.first.as<std::string>();
-      if (!seen_.count(key)) throw ConfigError(source_, full(key), "unknown key");
-    }
-  }
-  template <typename T>
-  void get(const std::string& key, T& out) {
-    seen_.insert(key);
-    if (!node_ || !node_[key]) return;
-    try {
-      out = node_[key].template as<T>();
-    } catch (const YAML::Exception& e) {
-      throw ConfigError(source_, full(key), std::string("wrong type: ") + e.what());
-    }
-  }
-  YAML::Node child(const std::string& key) {
-    seen_.insert(key);
-    // An absent parent has absent children: YAML::Node() would be a defined null node, which the
-    // child's reader would reject as "must be a map".
-    return node_ ? node_[key] : YAML::Node(YAML::NodeType::Undefined);
-  }
-  std::string full(const std::string& key) const { return prefix_.empty() ? key : prefix_ + "." + key; }
+void describe(opt::Fields<PfnOptions>& f) {
+  f("out_channels", &PfnOptions::out_channels, "C0, pillar feature channels").ge(1);
+}
 
- private:
-  YAML::Node node_;
-  std::string prefix_;
-  const std::string& source_;
-  std::set<std::string> seen_;
-};
+void describe(opt::Fields<BackboneOptions>& f) {
+  using O = BackboneOptions;
+  f("layer_nums", &O::layer_nums, "extra 3x3 convs per block").ge(0).min_size(1);
+  f("layer_strides", &O::layer_strides, "stride of each block's first conv").ge(1);
+  f("num_filters", &O::num_filters, "channels per block").ge(1);
+  f("upsample_strides", &O::upsample_strides, "transposed-conv stride per block").ge(1);
+  f("num_upsample_filters", &O::num_upsample_filters, "channels per deblock").ge(1);
+}
 
-}  // namespace
+void describe(opt::Fields<AnchorOptions>& f) {
+  using O = AnchorOptions;
+  f("length_m", &O::length_m, "vehicle anchor length, m (OpenPCDet Car)").gt(0);
+  f("width_m", &O::width_m, "vehicle anchor width, m").gt(0);
+  f("height_m", &O::height_m, "vehicle anchor height, m").gt(0);
+  f("z_center_m", &O::z_center_m, "anchor centre height, m, sensor frame");
+  f("rotations_rad", &O::rotations_rad, "anchor yaws, rad").min_size(1);
+}
+
+void describe(opt::Fields<TargetOptions>& f) {
+  using O = TargetOptions;
+  f("pos_iou", &O::pos_iou, "IoU at or above: positive").gt(0).le(1);
+  f("neg_iou", &O::neg_iou, "IoU below with every box: negative").ge(0).le(1);
+  f("force_best_anchor", &O::force_best_anchor, "each box's best anchor is positive");
+}
+
+void describe(opt::Fields<LossOptions>& f) {
+  using O = LossOptions;
+  f("focal_alpha", &O::focal_alpha, "sigmoid focal loss alpha").ge(0).le(1);
+  f("focal_gamma", &O::focal_gamma, "sigmoid focal loss gamma").ge(0);
+  f("smooth_l1_beta", &O::smooth_l1_beta, "smooth-L1 beta of the box residuals").gt(0);
+  f("cls_weight", &O::cls_weight, "classification loss weight").ge(0).le(1e6);
+  f("box_weight", &O::box_weight, "box regression loss weight").ge(0).le(1e6);
+  f("dir_weight", &O::dir_weight, "direction classifier loss weight").ge(0).le(1e6);
+  f("dir_offset_rad", &O::dir_offset_rad, "OpenPCDet DIR_OFFSET, rad");
+}
+
+void describe(opt::Fields<PostOptions>& f) {
+  using O = PostOptions;
+  f("score_threshold", &O::score_threshold, "boxes kept from this sigmoid score").ge(0).lt(1);
+  f("nms_iou", &O::nms_iou, "rotated BEV NMS IoU").gt(0).le(1);
+  f("pre_nms_top_k", &O::pre_nms_top_k, "best-scored boxes entering NMS per frame").ge(1);
+  f("max_detections", &O::max_detections, "boxes kept per frame after NMS").ge(1);
+}
+
+void describe(opt::Fields<AugmentOptions>& f) {
+  using O = AugmentOptions;
+  f("enabled", &O::enabled, "data augmentation in pretraining");
+  f("flip_y", &O::flip_y, "global flip across the x axis, p = 0.5");
+  f("rotation_rad", &O::rotation_rad, "global rotation ~ U(-r, r), rad").ge(0).le(3.2);
+  f("scale_min", &O::scale_min, "global scaling ~ U(min, max)").gt(0);
+  f("scale_max", &O::scale_max, "global scaling ~ U(min, max)").lt(10);
+}
+
+void describe(opt::Fields<TrainOptions>& f) {
+  using O = TrainOptions;
+  f("lr", &O::lr, "Adam learning rate").gt(0);
+  f("weight_decay", &O::weight_decay, "Adam weight decay").ge(0);
+  f("grad_clip_norm", &O::grad_clip_norm, "gradient norm clip; 0 = off").ge(0);
+  f("batch_size", &O::batch_size, "frames per step").ge(1).le(256);
+  f("seed", &O::seed, "seeds torch, the shuffle and the augmentation");
+  f("checkpoint_every_steps", &O::checkpoint_every_steps, "checkpoint period, steps").ge(1);
+  f("augment", &O::augment, "data augmentation");
+}
+
+void describe(opt::Fields<DetectorConfig>& f) {
+  using O = DetectorConfig;
+  f("name", &O::name, "profile name");
+  f("pillar", &O::pillar, "pillarization");
+  f("pfn", &O::pfn, "pillar feature net");
+  f("backbone", &O::backbone, "2-D backbone");
+  f("anchor", &O::anchor, "anchors");
+  f("target", &O::target, "anchor-box matching");
+  f("loss", &O::loss, "losses");
+  f("post", &O::post, "decoding and post-processing");
+  f("train", &O::train, "optimiser and loop");
+}
 
 DetectorConfig config_from_yaml(const std::string& text, const std::string& source) {
   YAML::Node root;
@@ -191,77 +243,7 @@ DetectorConfig config_from_yaml(const std::string& text, const std::string& sour
     throw ConfigError(source, "<root>", std::string("not valid YAML: ") + e.what());
   }
   DetectorConfig c;
-  {
-    MapReader r(root, "", source);
-    r.get("name", c.name);
-    {
-      MapReader p(r.child("pillar"), "pillar", source);
-      p.get("voxel_size_m", c.pillar.voxel_size_m);
-      p.get("z_min_m", c.pillar.z_min_m);
-      p.get("z_max_m", c.pillar.z_max_m);
-      p.get("max_points_per_pillar", c.pillar.max_points_per_pillar);
-      p.get("max_pillars", c.pillar.max_pillars);
-      p.get("threads", c.pillar.threads);
-    }
-    {
-      MapReader p(r.child("pfn"), "pfn", source);
-      p.get("out_channels", c.pfn.out_channels);
-    }
-    {
-      MapReader p(r.child("backbone"), "backbone", source);
-      p.get("layer_nums", c.backbone.layer_nums);
-      p.get("layer_strides", c.backbone.layer_strides);
-      p.get("num_filters", c.backbone.num_filters);
-      p.get("upsample_strides", c.backbone.upsample_strides);
-      p.get("num_upsample_filters", c.backbone.num_upsample_filters);
-    }
-    {
-      MapReader p(r.child("anchor"), "anchor", source);
-      p.get("length_m", c.anchor.length_m);
-      p.get("width_m", c.anchor.width_m);
-      p.get("height_m", c.anchor.height_m);
-      p.get("z_center_m", c.anchor.z_center_m);
-      p.get("rotations_rad", c.anchor.rotations_rad);
-    }
-    {
-      MapReader p(r.child("target"), "target", source);
-      p.get("pos_iou", c.target.pos_iou);
-      p.get("neg_iou", c.target.neg_iou);
-      p.get("force_best_anchor", c.target.force_best_anchor);
-    }
-    {
-      MapReader p(r.child("loss"), "loss", source);
-      p.get("focal_alpha", c.loss.focal_alpha);
-      p.get("focal_gamma", c.loss.focal_gamma);
-      p.get("smooth_l1_beta", c.loss.smooth_l1_beta);
-      p.get("cls_weight", c.loss.cls_weight);
-      p.get("box_weight", c.loss.box_weight);
-      p.get("dir_weight", c.loss.dir_weight);
-      p.get("dir_offset_rad", c.loss.dir_offset_rad);
-    }
-    {
-      MapReader p(r.child("post"), "post", source);
-      p.get("score_threshold", c.post.score_threshold);
-      p.get("nms_iou", c.post.nms_iou);
-      p.get("pre_nms_top_k", c.post.pre_nms_top_k);
-      p.get("max_detections", c.post.max_detections);
-    }
-    {
-      MapReader p(r.child("train"), "train", source);
-      p.get("lr", c.train.lr);
-      p.get("weight_decay", c.train.weight_decay);
-      p.get("grad_clip_norm", c.train.grad_clip_norm);
-      p.get("batch_size", c.train.batch_size);
-      p.get("seed", c.train.seed);
-      p.get("checkpoint_every_steps", c.train.checkpoint_every_steps);
-      MapReader a(p.child("augment"), "train.augment", source);
-      a.get("enabled", c.train.augment.enabled);
-      a.get("flip_y", c.train.augment.flip_y);
-      a.get("rotation_rad", c.train.augment.rotation_rad);
-      a.get("scale_min", c.train.augment.scale_min);
-      a.get("scale_max", c.train.augment.scale_max);
-    }
-  }
+  opt::from_yaml(root, c, source);
   validate(c, source);
   return c;
 }
@@ -276,14 +258,16 @@ DetectorConfig load_config(const std::filesystem::path& path) {
 
 std::filesystem::path profiles_dir() {
   namespace fs = std::filesystem;
-  if (const char* env = std::getenv("LDE_CONFIG_DIR"); env && *env) return fs::path(env) / "profiles";
+  if (const char* env = std::getenv("LDE_CONFIG_DIR"); env && *env)
+    return fs::path(env) / "profiles";
   std::error_code ec;
   const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
   // Installed (cmake --install: PREFIX/bin/lde, PREFIX/share/lde/configs), then a checkout or
   // build folder below the executable, then the source tree this binary was built from (a build
   // folder elsewhere, run from anywhere), then the working directory's.
   if (!ec) {
-    const fs::path installed = exe.parent_path().parent_path() / "share" / "lde" / "configs" / "profiles";
+    const fs::path installed =
+        exe.parent_path().parent_path() / "share" / "lde" / "configs" / "profiles";
     if (fs::is_directory(installed, ec)) return installed;
   }
   std::vector<fs::path> starts;
@@ -306,8 +290,8 @@ std::filesystem::path profiles_dir() {
 DetectorConfig load_profile(const std::string& name_or_path) {
   namespace fs = std::filesystem;
   if (name_or_path.empty()) throw UsageError("empty profile name");
-  const bool looks_like_path = name_or_path.find('/') != std::string::npos ||
-                               fs::path(name_or_path).extension() == ".yaml";
+  const bool looks_like_path =
+      name_or_path.find('/') != std::string::npos || fs::path(name_or_path).extension() == ".yaml";
   if (looks_like_path) return load_config(name_or_path);
   const fs::path file = profiles_dir() / (name_or_path + ".yaml");
   if (!fs::exists(file)) {
@@ -317,74 +301,6 @@ DetectorConfig load_profile(const std::string& name_or_path) {
   return load_config(file);
 }
 
-std::string to_yaml(const DetectorConfig& c) {
-  YAML::Emitter e;
-  e.SetDoublePrecision(17);
-  e << YAML::BeginMap;
-  e << YAML::Key << "name" << YAML::Value << c.name;
-  e << YAML::Key << "pillar" << YAML::Value << YAML::BeginMap;
-  e << YAML::Key << "voxel_size_m" << YAML::Value << c.pillar.voxel_size_m;
-  e << YAML::Key << "z_min_m" << YAML::Value << c.pillar.z_min_m;
-  e << YAML::Key << "z_max_m" << YAML::Value << c.pillar.z_max_m;
-  e << YAML::Key << "max_points_per_pillar" << YAML::Value << c.pillar.max_points_per_pillar;
-  e << YAML::Key << "max_pillars" << YAML::Value << c.pillar.max_pillars;
-  e << YAML::Key << "threads" << YAML::Value << c.pillar.threads;
-  e << YAML::EndMap;
-  e << YAML::Key << "pfn" << YAML::Value << YAML::BeginMap;
-  e << YAML::Key << "out_channels" << YAML::Value << c.pfn.out_channels;
-  e << YAML::EndMap;
-  e << YAML::Key << "backbone" << YAML::Value << YAML::BeginMap;
-  e << YAML::Key << "layer_nums" << YAML::Value << YAML::Flow << c.backbone.layer_nums;
-  e << YAML::Key << "layer_strides" << YAML::Value << YAML::Flow << c.backbone.layer_strides;
-  e << YAML::Key << "num_filters" << YAML::Value << YAML::Flow << c.backbone.num_filters;
-  e << YAML::Key << "upsample_strides" << YAML::Value << YAML::Flow << c.backbone.upsample_strides;
-  e << YAML::Key << "num_upsample_filters" << YAML::Value << YAML::Flow
-    << c.backbone.num_upsample_filters;
-  e << YAML::EndMap;
-  e << YAML::Key << "anchor" << YAML::Value << YAML::BeginMap;
-  e << YAML::Key << "length_m" << YAML::Value << c.anchor.length_m;
-  e << YAML::Key << "width_m" << YAML::Value << c.anchor.width_m;
-  e << YAML::Key << "height_m" << YAML::Value << c.anchor.height_m;
-  e << YAML::Key << "z_center_m" << YAML::Value << c.anchor.z_center_m;
-  e << YAML::Key << "rotations_rad" << YAML::Value << YAML::Flow << c.anchor.rotations_rad;
-  e << YAML::EndMap;
-  e << YAML::Key << "target" << YAML::Value << YAML::BeginMap;
-  e << YAML::Key << "pos_iou" << YAML::Value << c.target.pos_iou;
-  e << YAML::Key << "neg_iou" << YAML::Value << c.target.neg_iou;
-  e << YAML::Key << "force_best_anchor" << YAML::Value << c.target.force_best_anchor;
-  e << YAML::EndMap;
-  e << YAML::Key << "loss" << YAML::Value << YAML::BeginMap;
-  e << YAML::Key << "focal_alpha" << YAML::Value << c.loss.focal_alpha;
-  e << YAML::Key << "focal_gamma" << YAML::Value << c.loss.focal_gamma;
-  e << YAML::Key << "smooth_l1_beta" << YAML::Value << c.loss.smooth_l1_beta;
-  e << YAML::Key << "cls_weight" << YAML::Value << c.loss.cls_weight;
-  e << YAML::Key << "box_weight" << YAML::Value << c.loss.box_weight;
-  e << YAML::Key << "dir_weight" << YAML::Value << c.loss.dir_weight;
-  e << YAML::Key << "dir_offset_rad" << YAML::Value << c.loss.dir_offset_rad;
-  e << YAML::EndMap;
-  e << YAML::Key << "post" << YAML::Value << YAML::BeginMap;
-  e << YAML::Key << "score_threshold" << YAML::Value << c.post.score_threshold;
-  e << YAML::Key << "nms_iou" << YAML::Value << c.post.nms_iou;
-  e << YAML::Key << "pre_nms_top_k" << YAML::Value << c.post.pre_nms_top_k;
-  e << YAML::Key << "max_detections" << YAML::Value << c.post.max_detections;
-  e << YAML::EndMap;
-  e << YAML::Key << "train" << YAML::Value << YAML::BeginMap;
-  e << YAML::Key << "lr" << YAML::Value << c.train.lr;
-  e << YAML::Key << "weight_decay" << YAML::Value << c.train.weight_decay;
-  e << YAML::Key << "grad_clip_norm" << YAML::Value << c.train.grad_clip_norm;
-  e << YAML::Key << "batch_size" << YAML::Value << c.train.batch_size;
-  e << YAML::Key << "seed" << YAML::Value << c.train.seed;
-  e << YAML::Key << "checkpoint_every_steps" << YAML::Value << c.train.checkpoint_every_steps;
-  e << YAML::Key << "augment" << YAML::Value << YAML::BeginMap;
-  e << YAML::Key << "enabled" << YAML::Value << c.train.augment.enabled;
-  e << YAML::Key << "flip_y" << YAML::Value << c.train.augment.flip_y;
-  e << YAML::Key << "rotation_rad" << YAML::Value << c.train.augment.rotation_rad;
-  e << YAML::Key << "scale_min" << YAML::Value << c.train.augment.scale_min;
-  e << YAML::Key << "scale_max" << YAML::Value << c.train.augment.scale_max;
-  e << YAML::EndMap;
-  e << YAML::EndMap;
-  e << YAML::EndMap;
-  return std::string(e.c_str()) + "\n";
-}
+std::string to_yaml(const DetectorConfig& c) { return opt::to_yaml(c); }
 
 }  // namespace lde::nn
