@@ -397,7 +397,18 @@ void read_object(const Schema& schema, void* object, const Value& v, const Where
       read_field(schema.fields[i], object, v.items[i], w.index(i));
   } else {
     if (v.type != Value::Type::map) w.fail("must be a map, " + detail::got(v), v.line);
-    for (const auto& [key, value] : v.entries) {
+    for (std::size_t k = 0; k < v.entries.size(); ++k) {
+      const auto& [key, value] = v.entries[k];
+      // YAML maps may repeat a key; which one wins would be the reader's accident.
+      for (std::size_t p = 0; p < k; ++p) {
+        if (v.entries[p].first == key) {
+          w.key(key).fail(
+              v.entries[p].second.line > 0
+                  ? fmt::format("repeated key (first on line {})", v.entries[p].second.line)
+                  : "repeated key",
+              value.line);
+        }
+      }
       const Field* f = schema.find(key);
       if (!f)
         w.key(key).fail(fmt::format("unknown key (known here: {})", schema.keys()), value.line);

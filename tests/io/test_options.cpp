@@ -120,6 +120,8 @@ TEST(OptionsYaml, ErrorsNameTheKeyPathAndLine) {
   EXPECT_EQ(yaml_error("- 1\n- 2\n"),
             "<root> | exp.yaml: <root>: must be a map, got a list (line 1)");
   EXPECT_NE(yaml_error("count: [1\n").find("not valid YAML"), std::string::npos);
+  EXPECT_EQ(yaml_error("tau: 0.5\ncount: 2\ntau: 0.25\n"),
+            "tau | exp.yaml: tau: repeated key (first on line 1) (line 3)");
   EXPECT_EQ(yaml_error(""), "");  // an empty document: the defaults
 }
 
