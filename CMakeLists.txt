@@ -71,10 +71,10 @@ endif()
 
 # ---------------------------------------------------------------------------------------------
 # lde_core: every torch-free module. Each module is its own static library lde_<module> (sources
-# collected per folder, so adding a file needs no edit here) with the dependencies of DESIGN §2;
+# collected per folder, so adding a file needs no edit here) with the dependencies of docs/architecture.md;
 # a module's tests link only that module, so a module builds and tests without the others.
 # lde_core links them all.
-set(LDE_CORE_MODULES core io sim comm labels eval viz data)
+set(LDE_CORE_MODULES core io sim comm labels eval viz data pipeline)
 set(LDE_NN_MODULES nn adapt experiment)
 
 set(LDE_DEPS_core Eigen3::Eigen fmt::fmt spdlog::spdlog Threads::Threads)
@@ -85,6 +85,7 @@ set(LDE_DEPS_labels lde_core_module)
 set(LDE_DEPS_eval lde_core_module)
 set(LDE_DEPS_viz lde_core_module PkgConfig::CAIRO)
 set(LDE_DEPS_data lde_io lde_sim lde_labels lde_eval)
+set(LDE_DEPS_pipeline lde_io)  # the experiment runner's torch-free engine: store, plan, executors
 
 add_library(lde_core INTERFACE)
 add_library(lde::core ALIAS lde_core)
@@ -120,11 +121,7 @@ endforeach()
 # lde_nn: the LibTorch modules, with a precompiled header for torch.
 if(LDE_WITH_TORCH)
   find_package(Torch REQUIRED)
-  set(_nn_sources)
-  foreach(m IN LISTS LDE_NN_MODULES)
-    file(GLOB _s CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/${m}/*.cpp)
-    list(APPEND _nn_sources ${_s})
-  endforeach()
+  file(GLOB _nn_sources CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/nn/*.cpp)
   add_library(lde_nn STATIC ${_nn_sources})
   add_library(lde::nn ALIAS lde_nn)
   target_link_libraries(lde_nn PUBLIC lde_core ${TORCH_LIBRARIES} PRIVATE yaml-cpp)
@@ -164,6 +161,19 @@ if(LDE_WITH_TORCH)
     set(LDE_HAVE_GLOO OFF)
     message(STATUS "Distributed training: off (no libgloo-dev headers; see scripts/setup.sh)")
   endif()
+
+  # adapt (the methods, src/adapt/methods/*) over nn, and experiment (the runner) over adapt and
+  # the torch-free pipeline: each its own library, so the layering is the build's, not a habit.
+  file(GLOB_RECURSE _adapt_sources CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/adapt/*.cpp)
+  add_library(lde_adapt STATIC ${_adapt_sources})
+  target_link_libraries(lde_adapt PUBLIC lde_nn)
+  target_compile_options(lde_adapt PRIVATE ${LDE_WARNINGS})
+  target_precompile_headers(lde_adapt REUSE_FROM lde_nn)
+  file(GLOB _experiment_sources CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/experiment/*.cpp)
+  add_library(lde_experiment STATIC ${_experiment_sources})
+  target_link_libraries(lde_experiment PUBLIC lde_adapt lde_pipeline PRIVATE yaml-cpp)
+  target_compile_options(lde_experiment PRIVATE ${LDE_WARNINGS})
+  target_precompile_headers(lde_experiment REUSE_FROM lde_nn)
 endif()
 
 # ---------------------------------------------------------------------------------------------
@@ -180,7 +190,7 @@ add_executable(lde ${_cli_sources})
 target_compile_options(lde PRIVATE ${LDE_WARNINGS} ${LDE_SANITIZE_FLAGS})
 target_link_libraries(lde PRIVATE lde_core CLI11::CLI11 yaml-cpp nlohmann_json::nlohmann_json)
 if(LDE_WITH_TORCH)
-  target_link_libraries(lde PRIVATE lde_nn)
+  target_link_libraries(lde PRIVATE lde_experiment)
   target_compile_definitions(lde PRIVATE LDE_WITH_TORCH=1)
   # Its own torch PCH: REUSE_FROM lde_nn is rejected by GCC (-fPIC library vs -fPIE executable:
   # "created and used with different settings of -fpie"), so every TU parsed torch in full.

@@ -32,7 +32,11 @@ endforeach()
 
 if(LDE_WITH_TORCH)
   foreach(m IN LISTS LDE_NN_MODULES)
-    lde_module_tests(${m} lde_nn)
+    if(TARGET lde_${m})
+      lde_module_tests(${m} lde_${m})  # lde_adapt, lde_experiment: each module's own library
+    else()
+      lde_module_tests(${m} lde_nn)
+    endif()
     if(TARGET test_${m})
       # Own PCH: GCC rejects lde_nn's (-fPIC) in an executable (-fPIE).
       target_precompile_headers(test_${m} PRIVATE ${CMAKE_SOURCE_DIR}/include/lde/nn/torch_pch.hpp)

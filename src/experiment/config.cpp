@@ -21,14 +21,16 @@ class Reader {
  public:
   explicit Reader(std::string source) : source_(std::move(source)) {}
 
-  [[noreturn]] void fail(const YAML::Node& n, const std::string& path, const std::string& reason) const {
+  [[noreturn]] void fail(const YAML::Node& n, const std::string& path,
+                         const std::string& reason) const {
     const auto mark = n.Mark();
     const std::string where = mark.line >= 0 ? fmt::format(" (line {})", mark.line + 1) : "";
     throw ConfigError(source_, path, reason + where);
   }
 
   /// Checks that `n` is a map whose keys are all in `known`.
-  void map(const YAML::Node& n, const std::string& path, std::initializer_list<const char*> known) const {
+  void map(const YAML::Node& n, const std::string& path,
+           std::initializer_list<const char*> known) const {
     if (!n.IsMap()) fail(n, path.empty() ? "(top level)" : path, "must be a map");
     for (const auto& kv : n) {
       const std::string k = kv.first.as<std::string>();
@@ -55,7 +57,8 @@ class Reader {
 
   /// Reads `key` of map `n` into `out` when present (required: an error when absent).
   template <class T>
-  void get(const YAML::Node& n, const std::string& path, const char* key, T& out, bool required = false) const {
+  void get(const YAML::Node& n, const std::string& path, const char* key, T& out,
+           bool required = false) const {
     const YAML::Node v = n[key];
     if (!v) {
       if (required) fail(n, join(path, key), "is required");
@@ -88,7 +91,8 @@ class Reader {
   std::vector<T> list(const YAML::Node& v, const std::string& path) const {
     if (!v.IsSequence()) fail(v, path, "must be a list");
     std::vector<T> out;
-    for (std::size_t i = 0; i < v.size(); ++i) out.push_back(value<T>(v[i], fmt::format("{}[{}]", path, i)));
+    for (std::size_t i = 0; i < v.size(); ++i)
+      out.push_back(value<T>(v[i], fmt::format("{}[{}]", path, i)));
     return out;
   }
 
@@ -104,13 +108,18 @@ SimData sim_data(const Reader& r, const YAML::Node& n, const std::string& path) 
   r.get(n, path, "preset", d.preset, true);
   const auto& names = sim::preset_names();
   if (std::find(names.begin(), names.end(), d.preset) == names.end()) {
-    r.fail(n["preset"], Reader::join(path, "preset"), "unknown preset '" + d.preset + "' (source, v2xsim, dair)");
+    r.fail(n["preset"], Reader::join(path, "preset"),
+           "unknown preset '" + d.preset + "' (source, v2xsim, dair)");
   }
   r.get(n, path, "seed", d.seed);
   r.get(n, path, "sequences", d.sequences);
   r.get(n, path, "frames", d.frames);
-  if (d.sequences < 0) r.fail(n["sequences"], Reader::join(path, "sequences"), "must be >= 0 (0: the preset's default)");
-  if (d.frames < 0 || d.frames > 50) r.fail(n["frames"], Reader::join(path, "frames"), "must be in [0, 50] (0: the preset's default)");
+  if (d.sequences < 0)
+    r.fail(n["sequences"], Reader::join(path, "sequences"),
+           "must be >= 0 (0: the preset's default)");
+  if (d.frames < 0 || d.frames > 50)
+    r.fail(n["frames"], Reader::join(path, "frames"),
+           "must be in [0, 50] (0: the preset's default)");
   return d;
 }
 
@@ -125,11 +134,13 @@ ExperimentConfig parse_experiment_config(const std::string& text, const std::str
   try {
     root = YAML::Load(text);
   } catch (const YAML::Exception& e) {
-    throw ConfigError(source, "(file)", "not valid YAML: " + e.msg + fmt::format(" (line {})", e.mark.line + 1));
+    throw ConfigError(source, "(file)",
+                      "not valid YAML: " + e.msg + fmt::format(" (line {})", e.mark.line + 1));
   }
   const Reader r(source);
-  r.map(root, "", {"name", "profile", "seeds", "source", "cp", "domains", "setups", "methods", "adapt", "labels",
-                   "tables", "bootstrap"});
+  r.map(root, "",
+        {"name", "profile", "seeds", "source", "cp", "domains", "setups", "methods", "adapt",
+         "labels", "tables", "bootstrap"});
   ExperimentConfig c;
   c.file = source;
   r.get(root, "", "name", c.name, true);
@@ -157,7 +168,8 @@ ExperimentConfig parse_experiment_config(const std::string& text, const std::str
     r.get(n, "source", "epochs", c.source.epochs);
     if (c.source.epochs <= 0) r.fail(n["epochs"], "source.epochs", "must be > 0");
     const YAML::Node s = n["setups"];
-    if (!s || !s.IsMap() || s.size() == 0) r.fail(n, "source.setups", "must map each setup name to its step count");
+    if (!s || !s.IsMap() || s.size() == 0)
+      r.fail(n, "source.setups", "must map each setup name to its step count");
     for (const auto& kv : s) {
       const std::string name = kv.first.as<std::string>();
       const auto steps = r.value<std::int64_t>(kv.second, "source.setups." + name);
@@ -176,7 +188,8 @@ ExperimentConfig parse_experiment_config(const std::string& text, const std::str
     if (c.cp.epochs <= 0) r.fail(n["epochs"], "cp.epochs", "must be > 0");
     r.get(n, "cp", "init_setup", c.cp.init_setup);
     const YAML::Node s = n["stages"];
-    if (!s || !s.IsSequence() || s.size() == 0) r.fail(n, "cp.stages", "must list the stages ({lr, steps})");
+    if (!s || !s.IsSequence() || s.size() == 0)
+      r.fail(n, "cp.stages", "must list the stages ({lr, steps})");
     for (std::size_t i = 0; i < s.size(); ++i) {
       const std::string p = fmt::format("cp.stages[{}]", i);
       r.map(s[i], p, {"lr", "steps"});
@@ -191,7 +204,8 @@ ExperimentConfig parse_experiment_config(const std::string& text, const std::str
   // domains
   {
     const YAML::Node n = root["domains"];
-    if (!n || !n.IsMap() || n.size() == 0) r.fail(root, "domains", "must map each target domain's name to its data");
+    if (!n || !n.IsMap() || n.size() == 0)
+      r.fail(root, "domains", "must map each target domain's name to its data");
     for (const auto& kv : n) {
       const std::string name = kv.first.as<std::string>();
       c.domains.emplace_back(name, sim_data(r, kv.second, "domains." + name));
@@ -208,7 +222,7 @@ ExperimentConfig parse_experiment_config(const std::string& text, const std::str
     const auto names = r.list<std::string>(n, "methods");
     for (std::size_t i = 0; i < names.size(); ++i) {
       try {
-        c.methods.push_back(adapt::method_from_string(names[i]));
+        c.methods.push_back(&adapt::method_from_string(names[i]));
       } catch (const UsageError& e) {
         r.fail(n[i], fmt::format("methods[{}]", i), e.what());
       }
@@ -225,41 +239,50 @@ ExperimentConfig parse_experiment_config(const std::string& text, const std::str
     if (n["batch_size"]) c.adapt.batch_size = r.value<int>(n["batch_size"], "adapt.batch_size");
     if (c.adapt.epochs <= 0) r.fail(n["epochs"], "adapt.epochs", "must be > 0");
     check_positive(r, n["lr"] ? n["lr"] : n, "adapt.lr", c.adapt.lr);
-    if (c.adapt.batch_size && *c.adapt.batch_size <= 0) r.fail(n["batch_size"], "adapt.batch_size", "must be > 0");
+    if (c.adapt.batch_size && *c.adapt.batch_size <= 0)
+      r.fail(n["batch_size"], "adapt.batch_size", "must be > 0");
   }
   if (const YAML::Node n = root["labels"]) {
     r.map(n, "labels", {"budget_ms", "tau"});
     r.get(n, "labels", "budget_ms", c.labels.budget_ms);
     r.get(n, "labels", "tau", c.labels.tau);
     if (!(c.labels.budget_ms >= 0)) r.fail(n["budget_ms"], "labels.budget_ms", "must be >= 0");
-    if (!(c.labels.tau >= 0 && c.labels.tau < 1)) r.fail(n["tau"], "labels.tau", "must be in [0, 1)");
+    if (!(c.labels.tau >= 0 && c.labels.tau < 1))
+      r.fail(n["tau"], "labels.tau", "must be in [0, 1)");
   }
   if (const YAML::Node n = root["tables"]) {
-    r.map(n, "tables", {"label_quality", "ablation", "budgets_ms", "taus", "eps", "lrs", "focus_domain", "focus_setup"});
+    r.map(n, "tables",
+          {"label_quality", "ablation", "budgets_ms", "taus", "eps", "lrs", "focus_domain",
+           "focus_setup"});
     r.get(n, "tables", "label_quality", c.tables.label_quality);
     r.get(n, "tables", "ablation", c.tables.ablation);
     if (n["budgets_ms"]) c.tables.budgets_ms = r.list<double>(n["budgets_ms"], "tables.budgets_ms");
     if (n["taus"]) c.tables.taus = r.list<double>(n["taus"], "tables.taus");
     if (n["lrs"]) c.tables.lrs = r.list<double>(n["lrs"], "tables.lrs");
     for (std::size_t i = 0; i < c.tables.lrs.size(); ++i) {
-      if (!(c.tables.lrs[i] > 0 && std::isfinite(c.tables.lrs[i]))) r.fail(n["lrs"][i], fmt::format("tables.lrs[{}]", i), "must be > 0");
+      if (!(c.tables.lrs[i] > 0 && std::isfinite(c.tables.lrs[i])))
+        r.fail(n["lrs"][i], fmt::format("tables.lrs[{}]", i), "must be > 0");
     }
     if (const YAML::Node e = n["eps"]) {
       if (!e.IsSequence()) r.fail(e, "tables.eps", "must be a list of [eps_max, eps_min] pairs");
       c.tables.eps.clear();
       for (std::size_t i = 0; i < e.size(); ++i) {
         const auto pair = r.list<double>(e[i], fmt::format("tables.eps[{}]", i));
-        if (pair.size() != 2 || !(pair[0] > 0 && pair[0] <= 1) || !(pair[1] > 0 && pair[1] <= pair[0])) {
-          r.fail(e[i], fmt::format("tables.eps[{}]", i), "must be [eps_max, eps_min] with 0 < eps_min <= eps_max <= 1");
+        if (pair.size() != 2 || !(pair[0] > 0 && pair[0] <= 1) ||
+            !(pair[1] > 0 && pair[1] <= pair[0])) {
+          r.fail(e[i], fmt::format("tables.eps[{}]", i),
+                 "must be [eps_max, eps_min] with 0 < eps_min <= eps_max <= 1");
         }
         c.tables.eps.push_back({pair[0], pair[1]});
       }
     }
     for (std::size_t i = 0; i < c.tables.budgets_ms.size(); ++i) {
-      if (!(c.tables.budgets_ms[i] >= 0)) r.fail(n["budgets_ms"][i], fmt::format("tables.budgets_ms[{}]", i), "must be >= 0");
+      if (!(c.tables.budgets_ms[i] >= 0))
+        r.fail(n["budgets_ms"][i], fmt::format("tables.budgets_ms[{}]", i), "must be >= 0");
     }
     for (std::size_t i = 0; i < c.tables.taus.size(); ++i) {
-      if (!(c.tables.taus[i] >= 0 && c.tables.taus[i] < 1)) r.fail(n["taus"][i], fmt::format("tables.taus[{}]", i), "must be in [0, 1)");
+      if (!(c.tables.taus[i] >= 0 && c.tables.taus[i] < 1))
+        r.fail(n["taus"][i], fmt::format("tables.taus[{}]", i), "must be in [0, 1)");
     }
     r.get(n, "tables", "focus_domain", c.tables.focus_domain);
     r.get(n, "tables", "focus_setup", c.tables.focus_setup);
@@ -268,7 +291,8 @@ ExperimentConfig parse_experiment_config(const std::string& text, const std::str
     r.map(n, "bootstrap", {"replicates", "seed"});
     r.get(n, "bootstrap", "replicates", c.bootstrap.replicates);
     r.get(n, "bootstrap", "seed", c.bootstrap.seed);
-    if (c.bootstrap.replicates < 0) r.fail(n["replicates"], "bootstrap.replicates", "must be >= 0 (0: no intervals)");
+    if (c.bootstrap.replicates < 0)
+      r.fail(n["replicates"], "bootstrap.replicates", "must be >= 0 (0: no intervals)");
   }
   if (c.tables.focus_domain.empty()) c.tables.focus_domain = c.domains.front().first;
   if (c.tables.focus_setup.empty() && !c.setups.empty()) c.tables.focus_setup = c.setups.back();
@@ -289,30 +313,40 @@ ExperimentConfig load_experiment_config(const std::filesystem::path& file) {
 void validate(const ExperimentConfig& c) {
   const std::string src = c.file.string();
   auto has_setup = [&](const std::string& s) {
-    return std::any_of(c.source.setups.begin(), c.source.setups.end(), [&](const auto& p) { return p.first == s; });
+    return std::any_of(c.source.setups.begin(), c.source.setups.end(),
+                       [&](const auto& p) { return p.first == s; });
   };
   if (c.name.empty()) throw ConfigError(src, "name", "must not be empty");
-  if (!has_setup(c.cp.init_setup)) throw ConfigError(src, "cp.init_setup", "'" + c.cp.init_setup + "' is not in source.setups");
+  if (!has_setup(c.cp.init_setup))
+    throw ConfigError(src, "cp.init_setup", "'" + c.cp.init_setup + "' is not in source.setups");
   if (c.setups.empty()) throw ConfigError(src, "setups", "needs at least one setup");
   for (std::size_t i = 0; i < c.setups.size(); ++i) {
-    if (!has_setup(c.setups[i])) throw ConfigError(src, fmt::format("setups[{}]", i), "'" + c.setups[i] + "' is not in source.setups");
+    if (!has_setup(c.setups[i]))
+      throw ConfigError(src, fmt::format("setups[{}]", i),
+                        "'" + c.setups[i] + "' is not in source.setups");
   }
   auto has_domain = [&](const std::string& d) {
-    return std::any_of(c.domains.begin(), c.domains.end(), [&](const auto& p) { return p.first == d; });
+    return std::any_of(c.domains.begin(), c.domains.end(),
+                       [&](const auto& p) { return p.first == d; });
   };
-  if (!has_domain(c.tables.focus_domain)) throw ConfigError(src, "tables.focus_domain", "'" + c.tables.focus_domain + "' is not in domains");
+  if (!has_domain(c.tables.focus_domain))
+    throw ConfigError(src, "tables.focus_domain",
+                      "'" + c.tables.focus_domain + "' is not in domains");
   if (std::find(c.setups.begin(), c.setups.end(), c.tables.focus_setup) == c.setups.end()) {
     throw ConfigError(src, "tables.focus_setup", "'" + c.tables.focus_setup + "' is not in setups");
   }
-  const bool has_lde = std::find(c.methods.begin(), c.methods.end(), adapt::Method::lde) != c.methods.end();
+  const auto has = [&](std::string_view name) {
+    return std::any_of(c.methods.begin(), c.methods.end(),
+                       [&](const adapt::AdaptMethod* m) { return m->name() == name; });
+  };
+  const bool has_lde = has("lde");
   if (!has_lde && (c.tables.ablation || !c.tables.budgets_ms.empty() || !c.tables.taus.empty())) {
     throw ConfigError(src, "tables", "Tables III–V vary lde: add lde to methods or turn them off");
   }
-  const bool has_lr_method = std::any_of(kLrTableMethods.begin(), kLrTableMethods.end(), [&](adapt::Method m) {
-    return std::find(c.methods.begin(), c.methods.end(), m) != c.methods.end();
-  });
+  const bool has_lr_method = std::any_of(kLrTableMethods.begin(), kLrTableMethods.end(), has);
   if (!c.tables.lrs.empty() && !has_lr_method) {
-    throw ConfigError(src, "tables.lrs", "varies st, cp4adaptation and lde: add one of them to methods or drop lrs");
+    throw ConfigError(src, "tables.lrs",
+                      "varies st, cp4adaptation and lde: add one of them to methods or drop lrs");
   }
 }
 
@@ -339,20 +373,29 @@ nlohmann::ordered_json to_json(const ExperimentConfig& c) {
   for (const auto& s : c.cp.stages) j["cp"]["stages"].push_back({{"lr", s.lr}, {"steps", s.steps}});
   for (const auto& [name, d] : c.domains) j["domains"][name] = to_json(d);
   j["setups"] = c.setups;
-  for (auto m : c.methods) j["methods"].push_back(std::string(adapt::to_string(m)));
-  j["adapt"] = {{"epochs", c.adapt.epochs}, {"lr", c.adapt.lr}, {"limit", c.adapt.limit},
-                {"val_limit", c.adapt.val_limit}, {"test_limit", c.adapt.test_limit}};
+  for (const auto* m : c.methods) j["methods"].push_back(std::string(m->name()));
+  j["adapt"] = {{"epochs", c.adapt.epochs},
+                {"lr", c.adapt.lr},
+                {"limit", c.adapt.limit},
+                {"val_limit", c.adapt.val_limit},
+                {"test_limit", c.adapt.test_limit}};
   if (c.adapt.batch_size) j["adapt"]["batch_size"] = *c.adapt.batch_size;
   j["labels"] = {{"budget_ms", c.labels.budget_ms}, {"tau", c.labels.tau}};
-  j["tables"] = {{"label_quality", c.tables.label_quality}, {"ablation", c.tables.ablation},
-                 {"budgets_ms", c.tables.budgets_ms}, {"taus", c.tables.taus}, {"eps", c.tables.eps}, {"lrs", c.tables.lrs},
-                 {"focus_domain", c.tables.focus_domain}, {"focus_setup", c.tables.focus_setup}};
+  j["tables"] = {{"label_quality", c.tables.label_quality},
+                 {"ablation", c.tables.ablation},
+                 {"budgets_ms", c.tables.budgets_ms},
+                 {"taus", c.tables.taus},
+                 {"eps", c.tables.eps},
+                 {"lrs", c.tables.lrs},
+                 {"focus_domain", c.tables.focus_domain},
+                 {"focus_setup", c.tables.focus_setup}};
   j["bootstrap"] = {{"replicates", c.bootstrap.replicates}, {"seed", c.bootstrap.seed}};
   return j;
 }
 
 std::string describe(const SimData& d) {
-  return fmt::format("sim:{}:{} ({}×{})", d.preset, d.seed, d.sequences ? std::to_string(d.sequences) : "default",
+  return fmt::format("sim:{}:{} ({}×{})", d.preset, d.seed,
+                     d.sequences ? std::to_string(d.sequences) : "default",
                      d.frames ? std::to_string(d.frames) : "default");
 }
 

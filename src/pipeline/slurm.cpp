@@ -1,4 +1,4 @@
-#include "slurm.hpp"
+#include "lde/pipeline/slurm.hpp"
 
 #include <fmt/format.h>
 #include <sys/wait.h>
@@ -11,7 +11,7 @@
 #include "lde/core/error.hpp"
 #include "lde/io/atomic_file.hpp"
 
-namespace lde::experiment::slurm {
+namespace lde::pipeline::slurm {
 
 std::string shell_quote(const std::string& s) {
   std::string q = "'";
@@ -19,7 +19,8 @@ std::string shell_quote(const std::string& s) {
   return q + "'";
 }
 
-void write_script(const std::filesystem::path& path, const std::string& comment, const std::vector<std::string>& argv) {
+void write_script(const std::filesystem::path& path, const std::string& comment,
+                  const std::vector<std::string>& argv) {
   std::string text = "#!/bin/sh\n# " + comment + "\nexec";
   for (const auto& a : argv) {
     text += ' ';
@@ -27,12 +28,15 @@ void write_script(const std::filesystem::path& path, const std::string& comment,
   }
   text += "\n";
   io::write_file_atomic(path, text);
-  std::filesystem::permissions(path, std::filesystem::perms::owner_exec | std::filesystem::perms::group_exec,
-                               std::filesystem::perm_options::add);
+  std::filesystem::permissions(
+      path, std::filesystem::perms::owner_exec | std::filesystem::perms::group_exec,
+      std::filesystem::perm_options::add);
 }
 
-std::string submit(const std::string& sbatch, const std::vector<std::string>& extra_args, const Job& job) {
-  std::string cmd = sbatch + " --parsable --kill-on-invalid-dep=yes --job-name=" + shell_quote(job.name) +
+std::string submit(const std::string& sbatch, const std::vector<std::string>& extra_args,
+                   const Job& job) {
+  std::string cmd = sbatch +
+                    " --parsable --kill-on-invalid-dep=yes --job-name=" + shell_quote(job.name) +
                     " --output=" + shell_quote(job.log.string());
   if (!job.after.empty()) {
     std::string dep = "afterok";
@@ -54,11 +58,13 @@ std::string submit(const std::string& sbatch, const std::vector<std::string>& ex
   const int status = ::pclose(p);
   // --parsable prints "<id>" or "<id>;<cluster>".
   std::string id = out.substr(0, out.find_first_of(";\n"));
-  const bool numeric = !id.empty() && std::all_of(id.begin(), id.end(), [](unsigned char c) { return std::isdigit(c); });
+  const bool numeric = !id.empty() && std::all_of(id.begin(), id.end(),
+                                                  [](unsigned char c) { return std::isdigit(c); });
   if (status == -1 || !WIFEXITED(status) || WEXITSTATUS(status) != 0 || !numeric) {
-    throw Error(fmt::format("sbatch failed for {} (`{}`): {}", job.name, cmd, out.empty() ? "no output" : out));
+    throw Error(fmt::format("sbatch failed for {} (`{}`): {}", job.name, cmd,
+                            out.empty() ? "no output" : out));
   }
   return id;
 }
 
-}  // namespace lde::experiment::slurm
+}  // namespace lde::pipeline::slurm

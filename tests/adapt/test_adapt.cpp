@@ -1,6 +1,6 @@
-// The adaptation module (DESIGN §10): methods, the curriculum's label selection, per-box weights
-// and ignored boxes in the loss, AdaBN, the label cache, fine-tuning end to end and resume, on the
-// tiny profile with small simulated domains.
+// The adaptation module (docs/methods.md): methods, the curriculum's label selection, per-box
+// weights and ignored boxes in the loss, AdaBN, the label cache, fine-tuning end to end and resume,
+// on the tiny profile with small simulated domains.
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -9,6 +9,7 @@
 #include "lde/adapt/adapt.hpp"
 #include "lde/adapt/labels.hpp"
 #include "lde/adapt/method.hpp"
+#include "lde/core/digest.hpp"
 #include "lde/core/error.hpp"
 #include "lde/nn/batchnorm.hpp"
 #include "lde/nn/checkpoint.hpp"
@@ -22,11 +23,11 @@ namespace {
 
 namespace fs = std::filesystem;
 using lde::adapt::Label;
-using lde::adapt::Method;
 using lde::core::Box3D;
 
 fs::path temp_dir(const std::string& name) {
-  const fs::path d = fs::temp_directory_path() / ("lde_test_adapt_" + name + "_" + std::to_string(::getpid()));
+  const fs::path d =
+      fs::temp_directory_path() / ("lde_test_adapt_" + name + "_" + std::to_string(::getpid()));
   fs::remove_all(d);
   fs::create_directories(d);
   return d;
@@ -72,16 +73,54 @@ const fs::path& source_model() {
   return path;
 }
 
-TEST(Method, NamesRoundTripAndUnknownIsAUsageError) {
-  for (const Method m : lde::adapt::all_methods()) {
-    EXPECT_EQ(lde::adapt::method_from_string(lde::adapt::to_string(m)), m);
+const lde::adapt::AdaptMethod& method(const char* name) {
+  return lde::adapt::method_from_string(name);
+}
+
+TEST(Registry, NamesRoundTripInTableOrderAndUnknownIsAUsageError) {
+  std::vector<std::string> names;
+  for (const auto* m : lde::adapt::all_methods()) {
+    EXPECT_EQ(&lde::adapt::method_from_string(m->name()), m);
+    EXPECT_FALSE(m->summary().empty()) << m->name();
+    names.emplace_back(m->name());
   }
-  EXPECT_EQ(lde::adapt::all_methods().size(), 10u);
-  EXPECT_EQ(lde::adapt::method_from_string("lde-full"), Method::lde_full);
+  EXPECT_EQ(names,
+            (std::vector<std::string>{"pretrained", "adabn", "st", "st-once", "sn", "cpd", "dota",
+                                      "cp4adaptation", "lde", "lde-full", "upper-bound"}));
   EXPECT_THROW(lde::adapt::method_from_string("lde_full"), lde::UsageError);
-  EXPECT_TRUE(lde::adapt::needs_cp_model(Method::cp4adaptation));
-  EXPECT_FALSE(lde::adapt::needs_cp_model(Method::st));
-  EXPECT_FALSE(lde::adapt::fine_tunes(Method::adabn));
+  EXPECT_EQ(lde::adapt::find_method("nothing"), nullptr);
+  try {
+    (void)lde::adapt::method_from_string("x");
+  } catch (const lde::UsageError& e) {
+    EXPECT_NE(std::string(e.what()).find("known: pretrained, adabn, st, st-once"),
+              std::string::npos)
+        << e.what();
+  }
+}
+
+TEST(Registry, TraitsSayWhatEachMethodNeeds) {
+  using Role = lde::adapt::MethodTraits::Role;
+  EXPECT_TRUE(method("cp4adaptation").traits().cp_model);
+  EXPECT_FALSE(method("st").traits().cp_model);
+  EXPECT_TRUE(method("st").traits().learner_model && method("dota").traits().learner_model);
+  EXPECT_FALSE(method("adabn").traits().fine_tunes);
+  EXPECT_FALSE(method("sn").traits().target_labels);
+  EXPECT_TRUE(method("sn").traits().source_data);
+  EXPECT_TRUE(method("lde").traits().curriculum && method("lde-full").traits().curriculum);
+  EXPECT_FALSE(method("cp4adaptation").traits().curriculum);
+  EXPECT_EQ(method("pretrained").traits().role, Role::lower);
+  EXPECT_EQ(method("upper-bound").traits().role, Role::upper);
+  EXPECT_EQ(method("lde-full").traits().role, Role::ours);
+  lde::adapt::LabelOptions o;
+  EXPECT_EQ(lde::adapt::effective_sharing(method("lde"), o), "greedy");
+  EXPECT_EQ(lde::adapt::effective_sharing(method("lde-full"), o), "all");
+  EXPECT_EQ(lde::adapt::effective_sharing(method("cp4adaptation"), o), "where2comm");
+  EXPECT_TRUE(lde::adapt::effective_fov_filter(method("lde"), o));
+  EXPECT_FALSE(lde::adapt::effective_fov_filter(method("cp4adaptation"), o));
+  o.sharing = "random";
+  o.fov_filter = true;
+  EXPECT_EQ(lde::adapt::effective_sharing(method("lde"), o), "random");
+  EXPECT_TRUE(lde::adapt::effective_fov_filter(method("cp4adaptation"), o));
 }
 
 TEST(Curriculum, PaperScheduleByEpoch) {
@@ -95,7 +134,8 @@ TEST(Curriculum, PaperScheduleByEpoch) {
 TEST(Curriculum, SelectsExactlyTheLabelsAboveTau) {
   std::vector<Label> labels;
   const float scores[] = {0.9f, 0.75f, 0.7499f, 0.5f, 0.3f, 0.25f, 0.1f};
-  for (int i = 0; i < 7; ++i) labels.push_back(Label{Box3D{double(i) * 10, 0, -1, 4, 2, 1.5, 0.3}, scores[i]});
+  for (int i = 0; i < 7; ++i)
+    labels.push_back(Label{Box3D{double(i) * 10, 0, -1, 4, 2, 1.5, 0.3}, scores[i]});
   labels.push_back(Label{Box3D{80, 0, -1, 4, 2, 1.5, 0.3}, 0.95f, 1.0f, /*ignore=*/true});
   for (double tau : {0.75, 0.5, 0.25}) {
     const auto sel = lde::adapt::select_labels(labels, tau, /*ignore_below=*/true);
@@ -104,7 +144,7 @@ TEST(Curriculum, SelectsExactlyTheLabelsAboveTau) {
     ASSERT_EQ(sel.boxes.size(), expected) << tau;
     for (const auto& b : sel.boxes) EXPECT_GE(scores[static_cast<int>(b.x / 10)], tau);
     EXPECT_EQ(sel.ignored.size(), labels.size() - expected);  // below τ and the flagged one
-    EXPECT_TRUE(sel.weights.empty());                          // all weights 1
+    EXPECT_TRUE(sel.weights.empty());                         // all weights 1
     const auto dropped = lde::adapt::select_labels(labels, tau, /*ignore_below=*/false);
     EXPECT_EQ(dropped.boxes.size(), expected);
     EXPECT_EQ(dropped.ignored.size(), 1u);  // only the flagged label
@@ -152,7 +192,8 @@ TEST(AdaptLoss, IgnoredBoxesGiveNoClassLoss) {
   EXPECT_NEAR(f.loss(t).cls.item<double>(), before, 1e-9);
   // As a target instead, the same logits cost a lot.
   const std::vector<Box3D> target{car};
-  EXPECT_GT(f.loss(lde::nn::assign_targets(f.anchors, target, none, f.c)).cls.item<double>(), before + 1.0);
+  EXPECT_GT(f.loss(lde::nn::assign_targets(f.anchors, target, none, f.c)).cls.item<double>(),
+            before + 1.0);
 }
 
 TEST(AdaptLoss, BoxWeightsScaleThePositivesLossAndMatchedGtIndexesTheInput) {
@@ -205,7 +246,7 @@ TEST(AdaBN, ChangesOnlyBatchNormStatistics) {
   lde::adapt::AdaptOptions o;
   o.show_progress = false;
   o.limit = 6;
-  const auto r = lde::adapt::adapt_detector(Method::adabn, in, o);
+  const auto r = lde::adapt::adapt_detector(method("adabn"), in, o);
   ASSERT_EQ(r.history.size(), 1u);
   auto before = lde::nn::load_checkpoint(in.model).model;
   auto after = lde::nn::load_checkpoint(in.out).model;
@@ -214,7 +255,8 @@ TEST(AdaBN, ChangesOnlyBatchNormStatistics) {
   int changed = 0;
   const auto bb = before->named_buffers(), ba = after->named_buffers();
   for (const auto& kv : bb) {
-    if (kv.key().find("running_mean") != std::string::npos) changed += !torch::equal(kv.value(), ba[kv.key()]);
+    if (kv.key().find("running_mean") != std::string::npos)
+      changed += !torch::equal(kv.value(), ba[kv.key()]);
   }
   EXPECT_GT(changed, 0);
   fs::remove_all(dir);
@@ -226,8 +268,10 @@ TEST(Labels, FileRoundTripKeepsWeightsIgnoreAndProvenance) {
   const fs::path dir = temp_dir("roundtrip");
   lde::adapt::LabelSet s;
   s.provenance = {{"method", "cpd"}, {"input", {{"data", "sim:v2xsim"}, {"split", "train"}}}};
-  s.frames.push_back({"s0", 3, {Label{Box3D{1, 2, -1, 4, 2, 1.5, 0.2}, 0.8f, 0.3f, false},
-                                Label{Box3D{9, 2, -1, 4, 2, 1.5, 0.2}, 0.4f, 1.0f, true}}});
+  s.frames.push_back({"s0",
+                      3,
+                      {Label{Box3D{1, 2, -1, 4, 2, 1.5, 0.2}, 0.8f, 0.3f, false},
+                       Label{Box3D{9, 2, -1, 4, 2, 1.5, 0.2}, 0.4f, 1.0f, true}}});
   lde::adapt::write_label_set(s, dir / "l.json");
   const auto r = lde::adapt::read_label_set(dir / "l.json");
   ASSERT_EQ(r.size(), 2u);
@@ -256,7 +300,7 @@ TEST(Labels, CacheIsReusedForTheSameModelAndInvalidatedByAnother) {
   fs::copy_file(source_model(), in.model);
   lde::adapt::LabelOptions o;
   o.st_ignore = 0.0;  // keep every prediction: the count is the detections'
-  const auto first = lde::adapt::make_labels(Method::st, in, o, &cache);
+  const auto first = lde::adapt::make_labels(method("st"), in, o, &cache);
   std::vector<fs::path> entries;
   for (const auto& e : fs::recursive_directory_iterator(dir / "cache")) {
     if (e.is_regular_file()) entries.push_back(e.path());
@@ -268,7 +312,7 @@ TEST(Labels, CacheIsReusedForTheSameModelAndInvalidatedByAnother) {
   lde::io::write_detections(cached, entries[0]);
   lde::adapt::LabelOptions other = o;
   other.st_positive = 0.9;
-  const auto second = lde::adapt::make_labels(Method::st, in, other, &cache);
+  const auto second = lde::adapt::make_labels(method("st"), in, other, &cache);
   EXPECT_EQ(second.frames.at(0).labels.size(), 0u);
   // Another model (one more training epoch) is another key: recomputed, not the marked entry.
   {
@@ -284,7 +328,7 @@ TEST(Labels, CacheIsReusedForTheSameModelAndInvalidatedByAnother) {
     (void)lde::nn::train_detector(samples, c, ro, lde::nn::load_checkpoint(in.model).model);
     fs::copy_file(ro.out, in.model, fs::copy_options::overwrite_existing);
   }
-  const auto third = lde::adapt::make_labels(Method::st, in, o, &cache);
+  const auto third = lde::adapt::make_labels(method("st"), in, o, &cache);
   std::size_t n = 0;
   for (const auto& e : fs::recursive_directory_iterator(dir / "cache")) n += e.is_regular_file();
   EXPECT_EQ(n, 2u);
@@ -298,13 +342,13 @@ TEST(Labels, CpMethodsNeedACpModel) {
   in.dataset = &domain("v2xsim");
   in.data_name = "x";
   in.model = source_model();
-  for (Method m : {Method::lde, Method::lde_full, Method::cp4adaptation}) {
-    EXPECT_THROW(lde::adapt::make_labels(m, in, {}), lde::UsageError);
+  for (const char* m : {"lde", "lde-full", "cp4adaptation"}) {
+    EXPECT_THROW(lde::adapt::make_labels(method(m), in, {}), lde::UsageError);
   }
-  EXPECT_THROW(lde::adapt::make_labels(Method::pretrained, in, {}), lde::UsageError);
+  EXPECT_THROW(lde::adapt::make_labels(method("pretrained"), in, {}), lde::UsageError);
   lde::adapt::LabelOptions bad;
   bad.score_threshold = 1.5;
-  EXPECT_THROW(lde::adapt::make_labels(Method::upper_bound, in, bad), lde::ConfigError);
+  EXPECT_THROW(lde::adapt::make_labels(method("upper-bound"), in, bad), lde::ConfigError);
 }
 
 // --- fine-tuning -------------------------------------------------------------------------------
@@ -328,7 +372,7 @@ TEST(Adapt, UpperBoundBeatsPretrainedOnTinyData) {
   li.dataset = &domain("v2xsim");
   li.data_name = "sim:v2xsim (small)";
   li.limit = 8;
-  const auto gt = lde::adapt::make_labels(Method::upper_bound, li, {});
+  const auto gt = lde::adapt::make_labels(method("upper-bound"), li, {});
   ASSERT_GT(gt.size(), 20u);
   lde::adapt::AdaptInputs in;
   in.target = li.dataset;
@@ -336,12 +380,13 @@ TEST(Adapt, UpperBoundBeatsPretrainedOnTinyData) {
   in.model = source_model();
   in.labels = &gt;
   in.out = dir / "pre.pt";
-  const auto pre = lde::adapt::adapt_detector(Method::pretrained, in, small_run());
+  const auto pre = lde::adapt::adapt_detector(method("pretrained"), in, small_run());
   in.out = dir / "ub.pt";
   auto o = small_run();
-  o.epochs = 25;  // 200 steps: BN statistics (momentum 0.01) must move too before eval mode is right
+  o.epochs =
+      25;  // 200 steps: BN statistics (momentum 0.01) must move too before eval mode is right
   o.batch_size = 1;
-  const auto ub = lde::adapt::adapt_detector(Method::upper_bound, in, o);
+  const auto ub = lde::adapt::adapt_detector(method("upper-bound"), in, o);
   ASSERT_EQ(ub.history.size(), 25u);
   const double ap_pre = pre.history.back().val["ap30"].get<double>();
   const double ap_ub = ub.history.back().val["ap30"].get<double>();
@@ -363,7 +408,7 @@ TEST(Adapt, ResumedRunEndsWithTheSameWeights) {
   li.dataset = &domain("v2xsim");
   li.data_name = "sim:v2xsim (small)";
   li.limit = 6;
-  auto labels = lde::adapt::make_labels(Method::upper_bound, li, {});
+  auto labels = lde::adapt::make_labels(method("upper-bound"), li, {});
   // Scores spread over the curriculum's range, so that the epochs select different labels.
   int k = 0;
   for (auto& f : labels.frames) {
@@ -381,15 +426,15 @@ TEST(Adapt, ResumedRunEndsWithTheSameWeights) {
   o.augment = true;
   o.eval_each_epoch = false;
   in.out = dir / "full.pt";
-  const auto full = lde::adapt::adapt_detector(Method::lde, in, o);
+  const auto full = lde::adapt::adapt_detector(method("lde"), in, o);
   ASSERT_FALSE(full.interrupted);
   in.out = dir / "part.pt";
   auto first = o;
   first.max_steps = 4;  // mid-epoch 2 (3 steps per epoch)
-  ASSERT_TRUE(lde::adapt::adapt_detector(Method::lde, in, first).interrupted);
+  ASSERT_TRUE(lde::adapt::adapt_detector(method("lde"), in, first).interrupted);
   auto rest = o;
   rest.resume = true;
-  const auto resumed = lde::adapt::adapt_detector(Method::lde, in, rest);
+  const auto resumed = lde::adapt::adapt_detector(method("lde"), in, rest);
   EXPECT_FALSE(resumed.interrupted);
   EXPECT_EQ(resumed.steps, full.steps);
   auto a = lde::nn::load_checkpoint(dir / "full.pt").model;
@@ -409,13 +454,111 @@ TEST(Adapt, BadInputIsAClearError) {
   in.target_name = "x";
   in.model = source_model();
   in.out = temp_dir("bad") / "o.pt";
-  EXPECT_THROW(lde::adapt::adapt_detector(Method::lde, in, small_run()), lde::UsageError);  // no labels
+  EXPECT_THROW(lde::adapt::adapt_detector(method("lde"), in, small_run()),
+               lde::UsageError);  // no labels
   auto o = small_run();
   o.lr = -1;
-  EXPECT_THROW(lde::adapt::adapt_detector(Method::pretrained, in, o), lde::ConfigError);
+  EXPECT_THROW(lde::adapt::adapt_detector(method("pretrained"), in, o), lde::ConfigError);
   in.model = "/nonexistent/model.pt";
-  EXPECT_THROW(lde::adapt::adapt_detector(Method::pretrained, in, small_run()), lde::Error);
+  EXPECT_THROW(lde::adapt::adapt_detector(method("pretrained"), in, small_run()), lde::Error);
   EXPECT_FALSE(fs::exists(in.out));
+}
+
+/// The source model keeping boxes down to score 0.02 (the tiny model's own scores are low), so that
+/// self-training has labels and an ignored band to make.
+fs::path low_threshold_model(const fs::path& out) {
+  auto ck = lde::nn::load_checkpoint(source_model());
+  auto config = ck.config;
+  config.post.score_threshold = 0.02;
+  lde::nn::PointPillars low(config);
+  {
+    torch::NoGradGuard no_grad;
+    auto params = low->named_parameters();
+    for (const auto& kv : ck.model->named_parameters()) params[kv.key()].copy_(kv.value());
+    auto buffers = low->named_buffers();
+    for (const auto& kv : ck.model->named_buffers()) buffers[kv.key()].copy_(kv.value());
+  }
+  lde::nn::save_checkpoint(out, low);
+  return out;
+}
+
+// The worked example of docs/methods.md#adding-a-method: st-once is one file; its labels are st's
+// first labels (the same detections through the same thresholds, one cache entry), and it
+// fine-tunes on them with no regeneration (no OUT.st.json).
+TEST(Registry, AMethodIsOneFile) {
+  lde::nn::set_torch_threads(1);
+  const fs::path dir = temp_dir("st_once");
+  const lde::adapt::LabelCache cache(dir / "cache");
+  lde::adapt::LabelInputs li;
+  li.dataset = &domain("source");  // the source model's own domain: it detects there
+  li.data_name = "sim:source:3 (small)";
+  li.limit = 6;
+  li.model = low_threshold_model(dir / "low.pt");
+  li.show_progress = false;
+  lde::adapt::LabelOptions lo;
+  lo.st_positive = 0.05;
+  lo.st_ignore = 0.02;
+  const auto st = lde::adapt::make_labels(method("st"), li, lo, &cache);
+  const auto once = lde::adapt::make_labels(method("st-once"), li, lo, &cache);
+  EXPECT_EQ(once.provenance["method"], "st-once");
+  ASSERT_EQ(once.frames.size(), st.frames.size());
+  ASSERT_GT(once.size(), 0u);
+  for (std::size_t f = 0; f < st.frames.size(); ++f) {
+    ASSERT_EQ(once.frames[f].labels.size(), st.frames[f].labels.size());
+    for (std::size_t k = 0; k < st.frames[f].labels.size(); ++k) {
+      EXPECT_EQ(once.frames[f].labels[k].score, st.frames[f].labels[k].score);
+      EXPECT_EQ(once.frames[f].labels[k].ignore, st.frames[f].labels[k].ignore);
+    }
+  }
+  std::size_t entries = 0;
+  for (const auto& e : fs::recursive_directory_iterator(dir / "cache"))
+    entries += e.is_regular_file();
+  EXPECT_EQ(entries, 1u);
+
+  lde::adapt::AdaptInputs in;
+  in.target = li.dataset;
+  in.target_name = li.data_name;
+  in.model = source_model();
+  in.labels = &once;
+  in.out = dir / "once.pt";
+  auto o = small_run();
+  o.limit = 6;
+  o.epochs = 3;
+  o.eval_each_epoch = false;
+  const auto r = lde::adapt::adapt_detector(method("st-once"), in, o);
+  ASSERT_EQ(r.history.size(), 3u);
+  for (const auto& e : r.history) EXPECT_EQ(e.labels_used, r.history.front().labels_used);
+  EXPECT_FALSE(fs::exists(dir / "once.st.json"));
+  // Without its label set it is an error (st alone makes its own).
+  in.labels = nullptr;
+  EXPECT_THROW(lde::adapt::adapt_detector(method("st-once"), in, o), lde::UsageError);
+  fs::remove_all(dir);
+}
+
+TEST(Labels, ResolveReadsAFileCheckedAgainstTheDataOrMakesThem) {
+  const fs::path dir = temp_dir("resolve");
+  lde::adapt::LabelInputs li;
+  li.dataset = &domain("v2xsim");
+  li.data_name = "sim:v2xsim (small)";
+  li.limit = 4;
+  const auto made = lde::adapt::resolve_labels(method("upper-bound"), li, {}, {});
+  ASSERT_TRUE(made.has_value());
+  EXPECT_GT(made->size(), 0u);
+  EXPECT_FALSE(lde::adapt::resolve_labels(method("adabn"), li, {}, {}).has_value());
+  lde::adapt::write_label_set(*made, dir / "ub.json");
+  const auto read =
+      lde::adapt::resolve_labels(method("upper-bound"), li, {}, {.file = dir / "ub.json"});
+  ASSERT_TRUE(read.has_value());
+  EXPECT_EQ(read->size(), made->size());
+  // A file for other data, or for a method without labels, is an error naming it.
+  lde::adapt::LabelInputs other = li;
+  other.data_name = "sim:dair";
+  EXPECT_THROW(
+      lde::adapt::resolve_labels(method("upper-bound"), other, {}, {.file = dir / "ub.json"}),
+      lde::DataError);
+  EXPECT_THROW(lde::adapt::resolve_labels(method("pretrained"), li, {}, {.file = dir / "ub.json"}),
+               lde::UsageError);
+  fs::remove_all(dir);
 }
 
 }  // namespace

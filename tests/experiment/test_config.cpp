@@ -45,7 +45,7 @@ TEST(ExperimentConfig, MinimalFileTakesThePapersDefaults) {
   EXPECT_EQ(c.tables.focus_domain, "v2xsim");
   EXPECT_EQ(c.tables.focus_setup, "setup2");
   ASSERT_EQ(c.methods.size(), 2u);
-  EXPECT_EQ(c.methods[1], adapt::Method::lde);
+  EXPECT_EQ(c.methods[1]->name(), "lde");
 }
 
 TEST(ExperimentConfig, UnknownKeysAreNamedWithTheirLine) {
@@ -62,8 +62,10 @@ TEST(ExperimentConfig, BadValuesAreNamed) {
   EXPECT_EQ(error_of(std::string(kMinimal) + "adapt: {epochs: ten}\n").key(), "adapt.epochs");
   EXPECT_EQ(error_of(std::string(kMinimal) + "seeds: [1, 1]\n").key(), "seeds");
   EXPECT_EQ(error_of(std::string(kMinimal) + "labels: {tau: 1.5}\n").key(), "labels.tau");
-  EXPECT_EQ(error_of(std::string(kMinimal) + "tables: {eps: [[0.8, 0.9]]}\n").key(), "tables.eps[0]");
-  EXPECT_EQ(error_of(std::string(kMinimal) + "tables: {lrs: [1.0e-5, -1]}\n").key(), "tables.lrs[1]");
+  EXPECT_EQ(error_of(std::string(kMinimal) + "tables: {eps: [[0.8, 0.9]]}\n").key(),
+            "tables.eps[0]");
+  EXPECT_EQ(error_of(std::string(kMinimal) + "tables: {lrs: [1.0e-5, -1]}\n").key(),
+            "tables.lrs[1]");
   EXPECT_EQ(error_of(std::string(kMinimal) + "setups: [setup3]\n").key(), "setups[0]");
   std::string bad_method = kMinimal;
   bad_method.replace(bad_method.find("lde]"), 3, "ldx");
@@ -79,7 +81,8 @@ TEST(ExperimentConfig, BadValuesAreNamed) {
   const ConfigError p = error_of(bad_profile);
   EXPECT_EQ(p.source(), "x.yaml");
   EXPECT_EQ(p.key(), "profile");
-  EXPECT_NE(std::string(p.what()).find("unknown profile '2147483648'"), std::string::npos) << p.what();
+  EXPECT_NE(std::string(p.what()).find("unknown profile '2147483648'"), std::string::npos)
+      << p.what();
   EXPECT_NE(std::string(p.what()).find("line 2"), std::string::npos) << p.what();
 }
 
@@ -97,11 +100,17 @@ TEST(ExperimentConfig, TablesThatVaryLdeNeedIt) {
   std::string no_lde = kMinimal;
   no_lde.replace(no_lde.find(", lde]"), 6, "]");
   EXPECT_EQ(error_of(no_lde).key(), "tables");
-  EXPECT_NO_THROW(parse_experiment_config(no_lde + "tables: {ablation: false, budgets_ms: [], taus: []}\n", "x.yaml"));
+  EXPECT_NO_THROW(parse_experiment_config(
+      no_lde + "tables: {ablation: false, budgets_ms: [], taus: []}\n", "x.yaml"));
   // The learning-rate table varies st, cp4adaptation and lde: it needs one of them.
-  EXPECT_EQ(error_of(no_lde + "tables: {ablation: false, budgets_ms: [], taus: [], lrs: [1.0e-4]}\n").key(), "tables.lrs");
-  EXPECT_EQ(parse_experiment_config(std::string(kMinimal) + "tables: {lrs: [1.0e-5, 1.0e-4]}\n", "x.yaml").tables.lrs,
-            (std::vector<double>{1e-5, 1e-4}));
+  EXPECT_EQ(
+      error_of(no_lde + "tables: {ablation: false, budgets_ms: [], taus: [], lrs: [1.0e-4]}\n")
+          .key(),
+      "tables.lrs");
+  EXPECT_EQ(
+      parse_experiment_config(std::string(kMinimal) + "tables: {lrs: [1.0e-5, 1.0e-4]}\n", "x.yaml")
+          .tables.lrs,
+      (std::vector<double>{1e-5, 1e-4}));
 }
 
 TEST(ExperimentConfig, ShippedConfigsLoad) {

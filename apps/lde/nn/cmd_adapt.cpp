@@ -1,27 +1,22 @@
 // lde adapt: adapt the learner's source-trained detector to the target domain with one method of
-// the paper's Table I (DESIGN §10). Labels come from --labels (lde labels) or are made here, through
-// the label cache. Writes OUT.pt (resumable), OUT.json (per-epoch loss, labels, val AP). Ctrl-C
-// saves and exits (130); --max-minutes stops with a checkpoint that --resume continues.
+// the paper's Table I (docs/methods.md). Labels come from --labels (lde labels) or are made here,
+// through the label cache. Writes OUT.pt (resumable), OUT.json (per-epoch loss, labels, val AP).
+// Ctrl-C saves and exits (130); --max-minutes stops with a checkpoint that --resume continues.
 #include <atomic>
-#include <csignal>
 #include <cstdio>
 #include <filesystem>
 
 #include "../command.hpp"
+#include "../interrupt.hpp"
 #include "adapt_options.hpp"
-#include "train_options.hpp"
 #include "lde/adapt/adapt.hpp"
 #include "lde/core/log.hpp"
 #include "lde/data/open.hpp"
 #include "lde/nn/distributed.hpp"
 #include "lde/nn/tensor.hpp"
+#include "train_options.hpp"
 
 namespace {
-
-// Ctrl-C: the trainers' one handler and flag (train_options.hpp). A second extern "C" on_sigint
-// here would be the same symbol as that one and silently take over lde train's handler.
-using lde::cli::train::g_stop;
-using lde::cli::train::on_sigint;
 
 struct AdaptArgs {
   lde::cli::adapt_args::LabelArgs labels;
@@ -43,9 +38,11 @@ int run(AdaptArgs& a) {
   // labels, evaluate and write OUT.pt/OUT.json on its own, each a whole run.
   if (const auto dist = nn::distributed_from_env(); dist && dist->world_size > 1) {
     throw UsageError("lde adapt does not train data-parallel yet (WORLD_SIZE=" +
-                     std::to_string(dist->world_size) + "); run it as one process, without lde launch");
+                     std::to_string(dist->world_size) +
+                     "); run it as one process, without lde launch");
   }
-  const auto method = adapt::method_from_string(a.labels.method);
+  const auto& method = adapt::method_from_string(a.labels.method);
+  const adapt::MethodTraits& traits = method.traits();
   auto& o = a.options;
   o.curriculum = !a.no_curriculum;
   o.ignore_below_tau = !a.drop_below_tau;
@@ -55,19 +52,20 @@ int run(AdaptArgs& a) {
   o.limit = a.labels.limit;
   if (!a.target_size.empty()) {
     if (a.target_size.size() != 3) throw UsageError("--target-size takes L,W,H in m");
-    o.target_mean_lwh_m = std::array<double, 3>{a.target_size[0], a.target_size[1], a.target_size[2]};
+    o.target_mean_lwh_m =
+        std::array<double, 3>{a.target_size[0], a.target_size[1], a.target_size[2]};
   }
-  if (method == adapt::Method::sn && a.source_data.empty()) {
-    throw UsageError("--method sn needs --source-data (the source domain it normalises)");
+  if (traits.source_data && a.source_data.empty()) {
+    throw UsageError("--method " + a.labels.method +
+                     " needs --source-data (the source domain it normalises)");
   }
-  if (method != adapt::Method::sn && (!a.source_data.empty() || !a.target_size.empty())) {
+  if (!traits.source_data && (!a.source_data.empty() || !a.target_size.empty())) {
     throw UsageError("--source-data/--target-size apply to --method sn only");
   }
-  if (a.no_curriculum && method != adapt::Method::lde && method != adapt::Method::lde_full) {
-    throw UsageError("--no-curriculum applies to --method lde and lde-full only");
+  if (a.no_curriculum && !traits.curriculum) {
+    throw UsageError("--no-curriculum applies to the curriculum methods (lde, lde-full) only");
   }
-  const bool label_method = adapt::uses_target_labels(method);
-  if (!a.labels_file.empty() && !label_method) {
+  if (!a.labels_file.empty() && !traits.target_labels) {
     throw UsageError("--labels: --method " + a.labels.method + " does not train on a label file");
   }
   adapt::LabelOptions label_options;
@@ -81,30 +79,22 @@ int run(AdaptArgs& a) {
   open.format = a.labels.format;
   const auto target = data::open_dataset(a.labels.data, open);
 
-  // The labels: a file made by lde labels (checked against the data), or made here (cached).
-  std::optional<adapt::LabelSet> labels;
-  if (!a.labels_file.empty()) {
-    labels = adapt::read_label_set(a.labels_file);
-    adapt::check_labels_match(*labels, a.labels_file, a.labels.data, "train");
-    const std::string m = labels->provenance.value("method", "");
-    if (m != a.labels.method && !(method == adapt::Method::lde && m == "lde-full")) {
-      log().warn("{} holds labels of method '{}', used for --method {}", a.labels_file, m, a.labels.method);
-    }
-  } else if (label_method) {  // st resumed too: its first labels are the source model's (cached)
-    adapt::LabelInputs in;
-    in.dataset = target.get();
-    in.data_name = a.labels.data;
-    in.split = "train";
-    in.limit = a.labels.limit;
-    in.model = a.labels.model;
-    in.cp_model = a.labels.cp_model;
-    in.device = o.device;
-    const std::filesystem::path cache_dir = a.labels.cache.empty()
-                                                ? std::filesystem::absolute(a.out).parent_path() / ".lde-cache"
-                                                : std::filesystem::path(a.labels.cache);
-    const adapt::LabelCache cache(cache_dir);
-    labels = adapt::make_labels(method, in, label_options, a.labels.no_cache ? nullptr : &cache);
-  }
+  // The labels: a file made by lde labels (checked against the data), or made here (cached); st
+  // resumed too: its first labels are the source model's (cached).
+  adapt::LabelInputs label_inputs;
+  label_inputs.dataset = target.get();
+  label_inputs.data_name = a.labels.data;
+  label_inputs.split = "train";
+  label_inputs.limit = a.labels.limit;
+  label_inputs.model = a.labels.model;
+  label_inputs.cp_model = a.labels.cp_model;
+  label_inputs.device = o.device;
+  const std::filesystem::path cache_dir =
+      a.labels.cache.empty() ? std::filesystem::absolute(a.out).parent_path() / ".lde-cache"
+                             : std::filesystem::path(a.labels.cache);
+  const adapt::LabelCache cache(cache_dir);
+  const std::optional<adapt::LabelSet> labels = adapt::resolve_labels(
+      method, label_inputs, label_options, {a.labels_file, a.labels.no_cache ? nullptr : &cache});
 
   std::unique_ptr<core::Dataset> source;
   adapt::AdaptInputs in;
@@ -118,19 +108,15 @@ int run(AdaptArgs& a) {
     in.source = source.get();
     in.source_name = a.source_data;
   }
-  log().info("lde adapt: method {}, {} threads, device {}, output {}", a.labels.method, threads, o.device.str(), a.out);
+  log().info("lde adapt: method {}, {} threads, device {}, output {}", a.labels.method, threads,
+             o.device.str(), a.out);
 
-  g_stop.store(false);
-  o.stop = &g_stop;
-  auto previous = std::signal(SIGINT, on_sigint);
   adapt::AdaptResult r;
-  try {
+  {
+    const cli::StopOnSigint sigint;
+    o.stop = sigint.flag();
     r = adapt::adapt_detector(method, in, o);
-  } catch (...) {
-    std::signal(SIGINT, previous);
-    throw;
   }
-  std::signal(SIGINT, previous);
 
   if (!r.history.empty() && !r.history.back().val.is_null()) {
     const auto& v = r.history.back().val;
@@ -138,12 +124,14 @@ int run(AdaptArgs& a) {
                 100 * v.value("ap30", 0.0), 100 * v.value("ap50", 0.0), 100 * v.value("ap70", 0.0));
   }
   if (r.interrupted) {
-    std::printf("stopped after epoch %lld, step %lld (%.1f s): continue with --resume; checkpoint %s\n",
-                static_cast<long long>(r.epochs_done), static_cast<long long>(r.steps), r.seconds, a.out.c_str());
-    return g_stop.load() ? 130 : 0;
+    std::printf(
+        "stopped after epoch %lld, step %lld (%.1f s): continue with --resume; checkpoint %s\n",
+        static_cast<long long>(r.epochs_done), static_cast<long long>(r.steps), r.seconds,
+        a.out.c_str());
+    return cli::StopOnSigint::requested() ? 130 : 0;
   }
-  std::printf("adapted (%s, %lld steps, %.1f s); checkpoint %s, record %s\n", a.labels.method.c_str(),
-              static_cast<long long>(r.steps), r.seconds, a.out.c_str(),
+  std::printf("adapted (%s, %lld steps, %.1f s); checkpoint %s, record %s\n",
+              a.labels.method.c_str(), static_cast<long long>(r.steps), r.seconds, a.out.c_str(),
               std::filesystem::path(a.out).replace_extension(".json").c_str());
   return 0;
 }
@@ -154,30 +142,44 @@ lde::cli::Register reg{
       auto a = std::make_shared<AdaptArgs>();
       lde::cli::adapt_args::add_label_options(app, a->labels);
       auto& o = a->options;
-      app.add_option("--labels", a->labels_file, "Label file made by lde labels (else made here, cached)");
-      app.add_option("--out", a->out, "Adapted checkpoint (OUT.pt; OUT.json holds the per-epoch record)")
+      app.add_option("--labels", a->labels_file,
+                     "Label file made by lde labels (else made here, cached)");
+      app.add_option("--out", a->out,
+                     "Adapted checkpoint (OUT.pt; OUT.json holds the per-epoch record)")
           ->required();
-      app.add_option("--epochs", o.epochs, "Epochs (paper: 10)")->capture_default_str()->check(CLI::PositiveNumber);
-      app.add_option("--lr", o.lr, "Adam learning rate (paper: 1e-5)")->capture_default_str()->check(CLI::PositiveNumber);
+      app.add_option("--epochs", o.epochs, "Epochs (paper: 10)")
+          ->capture_default_str()
+          ->check(CLI::PositiveNumber);
+      app.add_option("--lr", o.lr, "Adam learning rate (paper: 1e-5)")
+          ->capture_default_str()
+          ->check(CLI::PositiveNumber);
       app.add_option("--batch-size", o.batch_size, "Frames per step (default: the profile's)");
       app.add_option("--seed", a->seed, "Replaces the profile's train.seed");
-      app.add_flag("--no-curriculum", a->no_curriculum, "Ablation: tau = 0.25 for every epoch (lde, lde-full)");
+      app.add_flag("--no-curriculum", a->no_curriculum,
+                   "Ablation: tau = 0.25 for every epoch (lde, lde-full)");
       app.add_flag("--drop-below-tau", a->drop_below_tau,
                    "Curriculum: labels below tau_c become background instead of being ignored");
       app.add_flag("--no-augment", a->no_augment, "No flip/rotation/scaling during fine-tuning");
-      app.add_option("--val-limit", o.val_limit, "Only the first N val frames for the per-epoch AP (0: all)")
+      app.add_option("--val-limit", o.val_limit,
+                     "Only the first N val frames for the per-epoch AP (0: all)")
           ->capture_default_str();
       app.add_flag("!--no-val", o.eval_each_epoch, "No per-epoch AP on the val split");
-      app.add_option("--source-data", a->source_data, "sn: the source dataset (its train split is normalised)");
-      app.add_option("--source-limit", o.source_limit, "sn: only the first N source frames (0: all)")->capture_default_str();
+      app.add_option("--source-data", a->source_data,
+                     "sn: the source dataset (its train split is normalised)");
+      app.add_option("--source-limit", o.source_limit,
+                     "sn: only the first N source frames (0: all)")
+          ->capture_default_str();
       app.add_option("--target-size", a->target_size,
-                     "sn: the target's mean vehicle L,W,H in m (default: the simulator preset's statistics)")
+                     "sn: the target's mean vehicle L,W,H in m (default: the simulator preset's "
+                     "statistics)")
           ->delimiter(',');
       app.add_flag("--resume", o.resume, "Continue the run at --out");
-      app.add_option("--max-steps", o.max_steps, "Stop (with a checkpoint) after this global step (0: none)")
+      app.add_option("--max-steps", o.max_steps,
+                     "Stop (with a checkpoint) after this global step (0: none)")
           ->capture_default_str()
           ->check(CLI::NonNegativeNumber);
-      app.add_option("--max-minutes", a->max_minutes, "Stop (with a checkpoint) after this wall time (0: none)")
+      app.add_option("--max-minutes", a->max_minutes,
+                     "Stop (with a checkpoint) after this wall time (0: none)")
           ->capture_default_str()
           ->check(CLI::NonNegativeNumber);
       return [a] { return run(*a); };

@@ -1,6 +1,6 @@
-// lde labels: the pseudo labels an adaptation method trains on (DESIGN §10), with their provenance,
-// cached by a hash of what produced them; prints their recall/precision on the learner's ground
-// truth (paper Table II) unless --no-quality.
+// lde labels: the pseudo labels an adaptation method trains on (docs/methods.md), with their
+// provenance, cached by a hash of what produced them; prints their recall/precision on the
+// learner's ground truth (paper Table II) unless --no-quality.
 #include <cstdio>
 #include <filesystem>
 
@@ -19,10 +19,11 @@ lde::cli::Register reg{
       auto out = std::make_shared<std::string>();
       auto no_quality = std::make_shared<bool>(false);
       lde::cli::adapt_args::add_label_options(app, *a, /*with_split=*/true);
-      app.add_option("--out", *out, "Label file to write (detections JSON with provenance)")->required();
+      app.add_option("--out", *out, "Label file to write (detections JSON with provenance)")
+          ->required();
       app.add_flag("--no-quality", *no_quality, "Do not score the labels against the ground truth");
       return [a, out, no_quality] {
-        const auto method = lde::adapt::method_from_string(a->method);
+        const auto& method = lde::adapt::method_from_string(a->method);
         const auto options = lde::cli::adapt_args::label_options(*a, method);
         lde::nn::set_torch_threads(a->threads);
         lde::data::OpenOptions open;
@@ -37,14 +38,16 @@ lde::cli::Register reg{
         in.cp_model = a->cp_model;
         in.device = lde::nn::parse_device(a->device);
         const std::filesystem::path cache_dir =
-            a->cache.empty() ? std::filesystem::absolute(*out).parent_path() / ".lde-cache" : std::filesystem::path(a->cache);
+            a->cache.empty() ? std::filesystem::absolute(*out).parent_path() / ".lde-cache"
+                             : std::filesystem::path(a->cache);
         const lde::adapt::LabelCache cache(cache_dir);
-        lde::log().info("lde labels: method {} on {} split {} ({} frames), cache {}", a->method, a->data, a->split,
-                        a->limit ? std::to_string(a->limit) : "all", a->no_cache ? "off" : cache_dir.string());
-        lde::adapt::LabelSet labels = lde::adapt::make_labels(method, in, options, a->no_cache ? nullptr : &cache);
+        lde::log().info("lde labels: method {} on {} split {} ({} frames), cache {}", a->method,
+                        a->data, a->split, a->limit ? std::to_string(a->limit) : "all",
+                        a->no_cache ? "off" : cache_dir.string());
+        lde::adapt::LabelSet labels =
+            lde::adapt::make_labels(method, in, options, a->no_cache ? nullptr : &cache);
         if (!*no_quality) {
-          auto idx = dataset->split(a->split);
-          if (a->limit > 0 && idx.size() > a->limit) idx.resize(a->limit);
+          const auto idx = lde::core::split_indices(*dataset, a->split, a->limit);
           labels.provenance["quality"] = lde::adapt::label_quality_json(labels, *dataset, idx);
           const auto& q = labels.provenance["quality"];
           auto pct = [&](const char* key) {
@@ -56,7 +59,8 @@ lde::cli::Register reg{
                       pct("precision50").c_str());
         }
         lde::adapt::write_label_set(labels, *out);
-        std::printf("wrote %zu labels in %zu frames to %s\n", labels.size(), labels.frames.size(), out->c_str());
+        std::printf("wrote %zu labels in %zu frames to %s\n", labels.size(), labels.frames.size(),
+                    out->c_str());
         return 0;
       };
     }};

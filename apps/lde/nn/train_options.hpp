@@ -153,10 +153,6 @@ inline nn::TrainRunOptions run_options(const Args& a, const torch::Device& devic
   return run;
 }
 
-// The names cmd_adapt.cpp and cmd_experiment.cpp use (interrupt.hpp holds them).
-using lde::cli::g_stop;
-using lde::cli::on_sigint;
-
 /// Runs `train(run)` with Ctrl-C setting run.stop (the loop then saves and returns), writes the
 /// config beside the checkpoint, prints the closing line; the exit code (130 after Ctrl-C).
 template <class Train>

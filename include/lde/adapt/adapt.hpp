@@ -1,5 +1,5 @@
 #pragma once
-// Adapting the learner's single-agent detector on the target domain (paper §IV-D, DESIGN §10):
+// Adapting the learner's single-agent detector on the target domain (paper §IV-D, docs/methods.md):
 // one fine-tuning loop for every method (nn::train_detector with per-epoch hooks), the method
 // deciding only what it trains on each epoch.
 //
@@ -9,17 +9,17 @@
 //                   the labels used and AP on the target val split (written after every epoch)
 //   OUT.st.json     (st only) the self-training labels in use, so a resumed run has them
 
+#include <torch/torch.h>
+
 #include <array>
 #include <atomic>
 #include <cstdint>
 #include <filesystem>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <span>
 #include <string>
 #include <vector>
-
-#include <nlohmann/json.hpp>
-#include <torch/torch.h>
 
 #include "lde/adapt/labels.hpp"
 #include "lde/adapt/method.hpp"
@@ -49,8 +49,8 @@ struct SelectedLabels {
 SelectedLabels select_labels(std::span<const Label> labels, double tau, bool ignore_below);
 
 struct AdaptOptions {
-  int epochs = 10;        // paper §V-A (every method the same)
-  double lr = 1e-5;       // Adam, paper §V-A
+  int epochs = 10;   // paper §V-A (every method the same)
+  double lr = 1e-5;  // Adam, paper §V-A
   /// LDE's curriculum (lde, lde-full). Off (--no-curriculum, Table III): τ = the label threshold
   /// (0.25) for every epoch.
   bool curriculum = true;
@@ -60,13 +60,14 @@ struct AdaptOptions {
   /// high-quality subset"; turning the not-yet-admitted boxes into background would teach the
   /// detector to suppress exactly the objects the later epochs admit.
   bool ignore_below_tau = true;
-  int st_regenerate_every = 2;  // st: labels regenerated from the current model (ST3D, DESIGN §10)
-  LabelOptions st_labels;       // st: the thresholds of the regenerated labels
-  bool augment = true;          // the profile's flip/rotation/scaling during fine-tuning
+  int st_regenerate_every =
+      2;  // st: labels regenerated from the current model (ST3D, docs/methods.md#st)
+  LabelOptions st_labels;         // st: the thresholds of the regenerated labels
+  bool augment = true;            // the profile's flip/rotation/scaling during fine-tuning
   std::string val_split = "val";  // per-epoch AP (curves, never model selection)
   std::size_t val_limit = 0;      // first N val frames (0: all)
   bool eval_each_epoch = true;
-  std::size_t limit = 0;          // first N adaptation frames (0: all)
+  std::size_t limit = 0;              // first N adaptation frames (0: all)
   std::optional<std::uint64_t> seed;  // replaces the profile's train.seed
   std::optional<int> batch_size;      // replaces the profile's batch size
   std::int64_t max_steps = 0;         // stop with a checkpoint (0: none)
@@ -89,16 +90,16 @@ struct AdaptInputs {
   std::string target_name;
   const core::Dataset* source = nullptr;  // sn only: the source domain
   std::string source_name;
-  std::filesystem::path model;            // the source-trained PointPillars checkpoint
-  std::filesystem::path out;              // OUT.pt
+  std::filesystem::path model;  // the source-trained PointPillars checkpoint
+  std::filesystem::path out;    // OUT.pt
   /// The method's labels on the adaptation split (make_labels or a --labels file); st makes its
   /// own from `model` when absent, cpd/dota from the data.
   const LabelSet* labels = nullptr;
 };
 
 struct EpochRecord {
-  int epoch = 0;            // 1-based
-  double tau = 0;           // τ_c in force (0 where it does not apply)
+  int epoch = 0;   // 1-based
+  double tau = 0;  // τ_c in force (0 where it does not apply)
   double mean_loss = 0;
   std::int64_t steps = 0;
   std::size_t labels_used = 0, labels_ignored = 0;
@@ -108,7 +109,7 @@ struct EpochRecord {
 
 struct AdaptResult {
   std::vector<EpochRecord> history;
-  bool interrupted = false;   // stopped by the time box, max steps or a signal (--resume continues)
+  bool interrupted = false;  // stopped by the time box, max steps or a signal (--resume continues)
   std::int64_t steps = 0;
   std::int64_t epochs_done = 0;
   double seconds = 0;
@@ -118,7 +119,8 @@ struct AdaptResult {
 /// Runs `method` and writes OUT.pt and OUT.json. pretrained writes the source model unchanged;
 /// adabn the model with its BN statistics recomputed over the adaptation split; every other
 /// method fine-tunes for `epochs` epochs. Resumable (`resume`), time-boxed (`max_seconds`).
-AdaptResult adapt_detector(Method method, const AdaptInputs& inputs, const AdaptOptions& options);
+AdaptResult adapt_detector(const AdaptMethod& method, const AdaptInputs& inputs,
+                           const AdaptOptions& options);
 
 /// AP@0.3/0.5/0.7 of a PointPillars (in eval mode) on frames `indices` of `dataset`, against the
 /// learner's ground truth: {"ap30": …, "ap50": …, "ap70": …, "frames": n, "gt": n}.

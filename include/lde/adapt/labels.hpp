@@ -1,6 +1,6 @@
 #pragma once
-// Pseudo labels: what every adaptation method trains on (DESIGN §10), how each method makes them,
-// and a content-addressed cache so that another method, schedule or learning rate does not
+// Pseudo labels: what every adaptation method trains on (docs/methods.md), how each method makes
+// them, and a content-addressed cache so that another method, schedule or learning rate does not
 // recompute the CP detections they come from.
 //
 // On disk a label set is a detections file (io/detections.hpp) whose boxes carry two more keys,
@@ -8,16 +8,15 @@
 // and whose top level holds "provenance": the method, the models' checksums, data, split, frames
 // and options that produced it.
 
+#include <torch/torch.h>
+
 #include <cstdint>
 #include <filesystem>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 #include <vector>
 
-#include <nlohmann/json.hpp>
-#include <torch/torch.h>
-
-#include "lde/adapt/method.hpp"
 #include "lde/core/box.hpp"
 #include "lde/core/dataset.hpp"
 #include "lde/data/label_filter.hpp"
@@ -32,13 +31,15 @@ class Detector;
 
 namespace lde::adapt {
 
+class AdaptMethod;
+
 inline constexpr int kLabelFormatVersion = 1;
 
 struct Label {
-  core::Box3D box;     // learner sensor frame
-  float score = 1.0f;  // confidence (1 for ground truth)
-  float weight = 1.0f; // loss weight of its positive anchors (CPD's CSS, DOtA's quality)
-  bool ignore = false; // anchors around it get no class loss and it is no regression target
+  core::Box3D box;      // learner sensor frame
+  float score = 1.0f;   // confidence (1 for ground truth)
+  float weight = 1.0f;  // loss weight of its positive anchors (CPD's CSS, DOtA's quality)
+  bool ignore = false;  // anchors around it get no class loss and it is no regression target
 };
 
 struct FrameLabels {
@@ -69,19 +70,21 @@ void write_label_set(const LabelSet& labels, const std::filesystem::path& path);
 
 struct LabelOptions {
   // CP labels (lde, lde-full, cp4adaptation)
-  std::string sharing;            // planner policy; empty: the method's (lde greedy, lde-full all,
-                                  //   cp4adaptation where2comm); `random` is Table III's "Adapt FS ✗"
-  double budget_ms = 300;         // T, paper §V-A
-  int cell = 4;                   // sharing cell a_h = a_w (DESIGN §8)
+  std::string sharing;     // planner policy; empty: the method's (lde greedy, lde-full all,
+                           //   cp4adaptation where2comm); `random` is Table III's "Adapt FS ✗"
+  double budget_ms = 300;  // T, paper §V-A
+  int cell = 4;            // sharing cell a_h = a_w (docs/sharing.md)
   std::uint64_t share_seed = 0;   // random policy
   std::uint64_t fading_seed = 0;  // Rayleigh fading
-  double score_threshold = 0.25;  // τ: CP boxes below it are no labels (paper §V-A, DESIGN §10)
-  std::optional<bool> fov_filter; // unset: the method's (on for lde/lde-full, off for cp4adaptation)
-  data::LabelFilterOptions filter;  // DESIGN §9 defaults
-  // Self-training (st): ST3D-style thresholds on the learner's own predictions (DESIGN §10)
-  double st_positive = 0.6;       // score ≥ this: a label
-  double st_ignore = 0.2;         // score in [st_ignore, st_positive): ignored by the assigner
-  // Ground truth (upper-bound): the learner's own (DESIGN §11)
+  double score_threshold =
+      0.25;  // τ: CP boxes below it are no labels (paper §V-A, docs/methods.md#lde)
+  std::optional<bool>
+      fov_filter;  // unset: the method's (on for lde/lde-full, off for cp4adaptation)
+  data::LabelFilterOptions filter;  // docs/fov_filter.md defaults
+  // Self-training (st): ST3D-style thresholds on the learner's own predictions (docs/methods.md)
+  double st_positive = 0.6;  // score ≥ this: a label
+  double st_ignore = 0.2;    // score in [st_ignore, st_positive): ignored by the assigner
+  // Ground truth (upper-bound): the learner's own (docs/evaluation.md)
   int gt_min_points = 1;
   // CPD and DOtA (labels/cpd.hpp, labels/dota.hpp; their papers' published values by default)
   labels::CpdOptions cpd;
@@ -90,17 +93,14 @@ struct LabelOptions {
 
 /// Throws ConfigError naming the option of a bad value.
 void validate(const LabelOptions& options);
-/// The sharing policy and FoV-filter switch `method` uses with these options.
-std::string effective_sharing(Method method, const LabelOptions& options);
-bool effective_fov_filter(Method method, const LabelOptions& options);
 
 /// What labels are made from. `model` (the learner's source-trained PointPillars) is needed by st;
 /// `cp_model` by the CP methods.
 struct LabelInputs {
   const core::Dataset* dataset = nullptr;
-  std::string data_name;   // the --data spec, recorded and hashed
+  std::string data_name;  // the --data spec, recorded and hashed
   std::string split = "train";
-  std::size_t limit = 0;   // first N frames of the split (0: all)
+  std::size_t limit = 0;  // first N frames of the split (0: all)
   std::filesystem::path model;
   std::filesystem::path cp_model;
   torch::Device device = torch::kCPU;
@@ -121,23 +121,22 @@ class LabelCache {
   std::filesystem::path dir_;
 };
 
-/// A 64-bit FNV-1a of a file's bytes as 16 hex digits (model identity in cache keys and
-/// provenance; not a cryptographic checksum). Throws IoError when unreadable.
-std::string file_digest(const std::filesystem::path& path);
-/// FNV-1a of a JSON document's compact dump, 16 hex digits.
-std::string json_digest(const nlohmann::json& j);
+/// The labels `method` trains on for the frames of `inputs` (docs/methods.md: each method's
+/// AdaptMethod::make_labels), with the provenance that names everything that produced them. The
+/// expensive detections are taken from / stored in `cache` when given. UsageError for a method that
+/// has no label set of its own (pretrained, adabn, sn) or a missing model.
+LabelSet make_labels(const AdaptMethod& method, const LabelInputs& inputs,
+                     const LabelOptions& options, const LabelCache* cache = nullptr);
 
-/// The labels `method` trains on for the frames of `inputs` (DESIGN §10): upper-bound the
-/// learner's ground truth; st the source model's own predictions (score ≥ st_positive, ignored
-/// band below); lde/lde-full/cp4adaptation CP boxes (score ≥ τ) through the planner and, for the
-/// LDE methods, the FoV filter; cpd commonsense-prototype boxes from the learner's cloud (CSS as
-/// score and weight, prototypes over the whole split); dota the other agents' broadcast boxes plus
-/// the source model's detections that pass the multi-scale point test over every agent's scan
-/// (quality as weight; the rejected ones ignored). The expensive detections are taken from / stored in `cache` when
-/// given. UsageError for a method that has no label set of its own (pretrained, adabn, sn) or a
-/// missing model. The result's provenance names everything that produced it.
-LabelSet make_labels(Method method, const LabelInputs& inputs, const LabelOptions& options,
-                     const LabelCache* cache = nullptr);
+/// The label set a run trains on, shared by `lde adapt` and the experiment runner: read from
+/// `file` when given (checked against the data and split), else made by make_labels through
+/// `cache`. std::nullopt for a method without target labels.
+struct ResolveLabels {
+  std::filesystem::path file;  // a label file made by `lde labels` (empty: make them)
+  const LabelCache* cache = nullptr;
+};
+std::optional<LabelSet> resolve_labels(const AdaptMethod& method, const LabelInputs& inputs,
+                                       const LabelOptions& options, const ResolveLabels& how);
 
 /// Self-training labels from a detector's predictions over `indices` (also used when st
 /// regenerates its labels during adaptation).

@@ -1,17 +1,17 @@
 #pragma once
-// An experiment: what `lde experiment --config FILE` runs (DESIGN §12). The YAML file is read
-// strictly: an unknown key, a missing one, a wrong type or an out-of-range value is a ConfigError
-// naming the file, the key path and the line, before any work starts. configs/experiments/ holds
-// tiny.yaml (CI), demo.yaml (the README's main job) and paper.yaml (the full matrix).
+// An experiment: what `lde experiment --config FILE` runs (docs/experiments.md). The YAML file is
+// read strictly: an unknown key, a missing one, a wrong type or an out-of-range value is a
+// ConfigError naming the file, the key path and the line, before any work starts.
+// configs/experiments/ holds tiny.yaml (CI), demo.yaml (the README's main job) and paper.yaml (the
+// full matrix).
 
 #include <array>
 #include <cstdint>
 #include <filesystem>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 
 #include "lde/adapt/method.hpp"
 
@@ -26,11 +26,12 @@ struct SimData {
 };
 
 /// The learner's source detector: one training run on the source domain; each setup of Table I is
-/// the run's checkpoint at a step count (DESIGN §10: setup 2 trained to acceptance, setup 1 earlier).
+/// the run's checkpoint at a step count (docs/models.md: setup 2 trained to acceptance, setup 1
+/// earlier).
 struct SourceSpec {
   SimData data{"source"};
-  int epochs = 200;                                           // the run's epoch limit
-  std::vector<std::pair<std::string, std::int64_t>> setups;   // name -> steps, e.g. setup2: 1643
+  int epochs = 200;                                          // the run's epoch limit
+  std::vector<std::pair<std::string, std::int64_t>> setups;  // name -> steps, e.g. setup2: 1643
 };
 
 /// The CP teacher: learning-rate stages of `lde train-cp` from the source detector of `init_setup`.
@@ -46,11 +47,11 @@ struct CpSpec {
 };
 
 struct AdaptSpec {
-  int epochs = 10;            // DESIGN §10
-  double lr = 1e-5;           // Adam
-  std::size_t limit = 0;      // first N adaptation frames (0: all)
-  std::size_t val_limit = 0;  // first N val frames for the curves (0: all)
-  std::size_t test_limit = 0; // first N test frames (0: all)
+  int epochs = 10;             // docs/methods.md
+  double lr = 1e-5;            // Adam
+  std::size_t limit = 0;       // first N adaptation frames (0: all)
+  std::size_t val_limit = 0;   // first N val frames for the curves (0: all)
+  std::size_t test_limit = 0;  // first N test frames (0: all)
   std::optional<int> batch_size;
 };
 
@@ -63,11 +64,12 @@ struct LabelSpec {
 struct TablesSpec {
   bool label_quality = true;  // Table II
   bool ablation = true;       // Table III (on `focus_domain`, `focus_setup`)
-  std::vector<double> budgets_ms{10, 30, 100, 300, 500};  // Table IV (empty: none)
-  std::vector<double> taus{0.15, 0.25, 0.35};             // Table V (empty: none)
+  std::vector<double> budgets_ms{10, 30, 100, 300, 500};            // Table IV (empty: none)
+  std::vector<double> taus{0.15, 0.25, 0.35};                       // Table V (empty: none)
   std::vector<std::array<double, 2>> eps{{0.95, 0.8}, {1.0, 1.0}};  // Table V: (ε_max, ε_min)
   /// Learning-rate sensitivity (not a table of the paper, which calls LDE "hyperparameter-
-  /// insensitive"): st, cp4adaptation and lde at each rate, val AP@0.5 of the last epoch (empty: none).
+  /// insensitive"): st, cp4adaptation and lde at each rate, val AP@0.5 of the last epoch (empty:
+  /// none).
   std::vector<double> lrs;
   std::string focus_domain;  // Tables III and V; default: the first domain
   std::string focus_setup;   // Tables III–V; default: the last setup
@@ -87,7 +89,7 @@ struct ExperimentConfig {
   CpSpec cp;
   std::vector<std::pair<std::string, SimData>> domains;  // target domains, in table order
   std::vector<std::string> setups;                       // setups adapted from, in table order
-  std::vector<adapt::Method> methods;                    // Table I rows, in order
+  std::vector<const adapt::AdaptMethod*> methods;        // Table I rows, in order
   AdaptSpec adapt;
   LabelSpec labels;
   TablesSpec tables;
@@ -95,8 +97,7 @@ struct ExperimentConfig {
 };
 
 /// The methods Table L varies (tables.lrs), in its row order.
-inline constexpr std::array<adapt::Method, 3> kLrTableMethods{adapt::Method::st, adapt::Method::cp4adaptation,
-                                                              adapt::Method::lde};
+inline constexpr std::array<std::string_view, 3> kLrTableMethods{"st", "cp4adaptation", "lde"};
 
 /// Reads and validates an experiment file; ConfigError(file, key path, reason with line).
 ExperimentConfig load_experiment_config(const std::filesystem::path& file);

@@ -4,11 +4,10 @@
 // script, opens offline).
 
 #include <filesystem>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <utility>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 
 namespace lde::experiment {
 
@@ -22,7 +21,7 @@ struct Table {
   std::vector<std::vector<std::string>> rows;
   /// Rows after which a rule is drawn (the paper separates pretrained and the full method).
   std::vector<std::size_t> rules_after;
-  std::string note;   // below the table: protocol, what ↓ means, reduced splits
+  std::string note;  // below the table: protocol, what ↓ means, reduced splits
 };
 
 std::string to_markdown(const Table& t);
@@ -36,8 +35,8 @@ struct Series {
 };
 
 /// A line plot as an inline SVG element (axes, ticks, legend).
-std::string svg_line_plot(const std::string& title, const std::string& x_label, const std::string& y_label,
-                          const std::vector<Series>& series);
+std::string svg_line_plot(const std::string& title, const std::string& x_label,
+                          const std::string& y_label, const std::vector<Series>& series);
 
 struct Figure {
   std::string caption;

@@ -1,33 +1,40 @@
 #pragma once
-// The experiment runner (DESIGN §12): every stage of an experiment — simulated datasets, source
-// pretraining (setups), the CP teacher, each method's pseudo labels, each adaptation run, each
-// evaluation — is an artefact under OUT/store/<kind>/<key>/, the key a hash of everything that
-// produced it (its options and the keys of its inputs). A stage is complete when its done.json
-// (written last, atomically) lists its files with their sizes and checksums and they still match;
-// a corrupted artefact is detected and recomputed. So a killed run (kill -9 included) resumes
-// where it stopped — training and adaptation even within the stage, from their checkpoints — a
-// rerun recomputes nothing, and a changed option recomputes only what depends on it.
+// The experiment runner (docs/experiments.md): every stage of an experiment — simulated datasets,
+// source pretraining (setups), the CP teacher, each method's pseudo labels, each adaptation run,
+// each evaluation — is an artefact under OUT/store/<kind>/<key>/, the key a hash of everything that
+// produced it (its options and the keys of its inputs; lde/pipeline/store.hpp). So a killed run
+// (kill -9 included) resumes where it stopped — training and adaptation even within the stage, from
+// their checkpoints — a rerun recomputes nothing, and a changed option recomputes only what depends
+// on it. Inside: the matrix of the paper's tables is planned into stages
+// (src/experiment/matrix.cpp), each stage kind has one body (stages.cpp), an executor of
+// lde/pipeline runs them, and the tables and the report are written from the results (tables.cpp,
+// outputs.cpp).
 //
 // Outputs in OUT: tables.md (Tables I–V in the paper's layout), results.json (every run's test
 // AP, curves, label quality, intervals), report.html (self-contained), figures/*.png.
 
+#include <torch/torch.h>
+
 #include <atomic>
 #include <filesystem>
+#include <functional>
 #include <string>
 #include <vector>
 
-#include <torch/torch.h>
-
 #include "lde/experiment/config.hpp"
+#include "lde/pipeline/plan.hpp"
 
 namespace lde::experiment {
 
+using pipeline::PlannedStage;
+
 struct RunOptions {
   std::filesystem::path out;
-  bool dry_run = false;   // print the plan only
-  bool retrain = false;   // train the source detector and the CP model even where models/ has them
-  std::filesystem::path models_dir;  // shipped models (manifest.json); empty: ../../models from the config
-  int threads = 0;        // LibTorch threads (0: all cores)
+  bool dry_run = false;  // print the plan only
+  bool retrain = false;  // train the source detector and the CP model even where models/ has them
+  std::filesystem::path
+      models_dir;   // shipped models (manifest.json); empty: ../../models from the config
+  int threads = 0;  // LibTorch threads (0: all cores)
   torch::Device device = torch::kCPU;
   double max_seconds = 0;  // stop (resumably) after this wall time; 0: none
   /// Local executor: stages at a time, each in a worker process (`lde experiment --only-stage`)
@@ -44,30 +51,25 @@ struct RunOptions {
   /// submitted. OUT must be a directory every node sees.
   enum class Executor { local, slurm } executor = Executor::local;
   struct Slurm {
-    std::string sbatch = "sbatch";        // the command (a path, or a wrapper)
-    std::vector<std::string> args;        // passed to every sbatch call (--partition, --time, ...)
-    std::filesystem::path lde;            // the lde binary the jobs run (empty: this process's)
-    std::string device;                   // --device for the jobs (empty: cpu)
+    std::string sbatch = "sbatch";  // the command (a path, or a wrapper)
+    std::vector<std::string> args;  // passed to every sbatch call (--partition, --time, ...)
+    std::filesystem::path lde;      // the lde binary the jobs run (empty: this process's)
+    std::string device;             // --device for the jobs (empty: cpu)
   } slurm;
   /// "KIND/KEY": run this one stage of the plan, whose inputs must be complete (a Slurm job's
   /// command); writes no tables.
   std::string only_stage;
-};
-
-struct PlannedStage {
-  std::string kind;   // data, source, cp, labels, adapt, eval
-  std::string key;    // 16 hex digits
-  std::string name;   // what it is, for people
-  std::string state;  // "cached", "shipped", "partial" (a checkpoint to resume) or "to run"
-  double estimate_s = 0;
+  /// Called with the plan (each stage's state) before anything runs, also for dry_run.
+  std::function<void(const std::vector<PlannedStage>&)> on_plan;
 };
 
 struct RunSummary {
   std::vector<PlannedStage> plan;
-  std::vector<std::pair<std::string, std::string>> jobs;  // slurm: "kind/key" (or "report") → job id
-  int ran = 0;             // stages computed by this call
-  bool complete = false;   // every stage done and the outputs written from all of them
-  std::string stopped;     // why it stopped early ("time box", "interrupted"), empty otherwise
+  std::vector<std::pair<std::string, std::string>>
+      jobs;               // slurm: "kind/key" (or "report") → job id
+  int ran = 0;            // stages computed by this call
+  bool complete = false;  // every stage done and the outputs written from all of them
+  std::string stopped;    // why it stopped early ("time box", "interrupted"), empty otherwise
   double seconds = 0;
   std::filesystem::path tables, results, report;
 };
