@@ -9,7 +9,10 @@
 #include <set>
 #include <sstream>
 
+#include "lde/adapt/options.hpp"
 #include "lde/core/error.hpp"
+#include "lde/core/options_json.hpp"
+#include "lde/io/options_yaml.hpp"
 #include "lde/nn/config.hpp"
 #include "lde/sim/presets.hpp"
 
@@ -229,27 +232,10 @@ ExperimentConfig parse_experiment_config(const std::string& text, const std::str
     }
     if (c.methods.empty()) r.fail(n, "methods", "needs at least one method");
   }
-  if (const YAML::Node n = root["adapt"]) {
-    r.map(n, "adapt", {"epochs", "lr", "limit", "val_limit", "test_limit", "batch_size"});
-    r.get(n, "adapt", "epochs", c.adapt.epochs);
-    r.get(n, "adapt", "lr", c.adapt.lr);
-    r.get(n, "adapt", "limit", c.adapt.limit);
-    r.get(n, "adapt", "val_limit", c.adapt.val_limit);
-    r.get(n, "adapt", "test_limit", c.adapt.test_limit);
-    if (n["batch_size"]) c.adapt.batch_size = r.value<int>(n["batch_size"], "adapt.batch_size");
-    if (c.adapt.epochs <= 0) r.fail(n["epochs"], "adapt.epochs", "must be > 0");
-    check_positive(r, n["lr"] ? n["lr"] : n, "adapt.lr", c.adapt.lr);
-    if (c.adapt.batch_size && *c.adapt.batch_size <= 0)
-      r.fail(n["batch_size"], "adapt.batch_size", "must be > 0");
-  }
-  if (const YAML::Node n = root["labels"]) {
-    r.map(n, "labels", {"budget_ms", "tau"});
-    r.get(n, "labels", "budget_ms", c.labels.budget_ms);
-    r.get(n, "labels", "tau", c.labels.tau);
-    if (!(c.labels.budget_ms >= 0)) r.fail(n["budget_ms"], "labels.budget_ms", "must be >= 0");
-    if (!(c.labels.tau >= 0 && c.labels.tau < 1))
-      r.fail(n["tau"], "labels.tau", "must be in [0, 1)");
-  }
+  // The adaptation and label options through their field lists (include/lde/adapt/options.hpp):
+  // every option of a stage can be set here, checked with its bounds.
+  if (const YAML::Node n = root["adapt"]) opt::from_yaml(n, c.adapt, source, "adapt");
+  if (const YAML::Node n = root["labels"]) opt::from_yaml(n, c.labels, source, "labels");
   if (const YAML::Node n = root["tables"]) {
     r.map(n, "tables",
           {"label_quality", "ablation", "budgets_ms", "taus", "eps", "lrs", "focus_domain",
@@ -350,6 +336,11 @@ void validate(const ExperimentConfig& c) {
   }
 }
 
+void describe(opt::Fields<AdaptSpec>& f) {
+  f.flatten_base<adapt::AdaptOptions>();
+  f("test_limit", &AdaptSpec::test_limit, "first N test frames (0: all)");
+}
+
 nlohmann::ordered_json to_json(const SimData& d) {
   nlohmann::ordered_json j;
   j["preset"] = d.preset;
@@ -374,13 +365,8 @@ nlohmann::ordered_json to_json(const ExperimentConfig& c) {
   for (const auto& [name, d] : c.domains) j["domains"][name] = to_json(d);
   j["setups"] = c.setups;
   for (const auto* m : c.methods) j["methods"].push_back(std::string(m->name()));
-  j["adapt"] = {{"epochs", c.adapt.epochs},
-                {"lr", c.adapt.lr},
-                {"limit", c.adapt.limit},
-                {"val_limit", c.adapt.val_limit},
-                {"test_limit", c.adapt.test_limit}};
-  if (c.adapt.batch_size) j["adapt"]["batch_size"] = *c.adapt.batch_size;
-  j["labels"] = {{"budget_ms", c.labels.budget_ms}, {"tau", c.labels.tau}};
+  j["adapt"] = opt::to_json(c.adapt);
+  j["labels"] = opt::to_json(c.labels);
   j["tables"] = {{"label_quality", c.tables.label_quality},
                  {"ablation", c.tables.ablation},
                  {"budgets_ms", c.tables.budgets_ms},

@@ -4,9 +4,11 @@
 
 #include <algorithm>
 
+#include "lde/adapt/options.hpp"
 #include "lde/core/digest.hpp"
 #include "lde/core/error.hpp"
 #include "lde/core/log.hpp"
+#include "lde/core/options_json.hpp"
 #include "stages.hpp"
 
 namespace lde::experiment {
@@ -32,16 +34,37 @@ const std::vector<int>* Matrix::cell(const std::string& domain, const std::strin
   return it == table1.end() ? nullptr : &it->second;
 }
 
-adapt::LabelOptions label_options(const ExperimentConfig&, const Run& r) {
-  adapt::LabelOptions lo;
+adapt::LabelOptions label_options(const ExperimentConfig& c, const Run& r) {
+  adapt::LabelOptions lo = c.labels;
   lo.sharing = r.variant.sharing;
   lo.budget_ms = r.variant.budget_ms;
   lo.score_threshold = r.variant.tau;
   lo.fov_filter = r.variant.fov;
   lo.filter.fov.eps.eps_max = r.variant.eps[0];
   lo.filter.fov.eps.eps_min = r.variant.eps[1];
-  lo.share_seed = r.seed;  // the random policy's draw differs per seed
+  // The random policy's draw differs per seed; every other label set is the same for all seeds.
+  if (adapt::effective_sharing(*r.method, lo) == "random") lo.share_seed = r.seed;
   return lo;
+}
+
+adapt::AdaptOptions adapt_options(const ExperimentConfig& c, const Run& r) {
+  adapt::AdaptOptions ao = c.adapt;
+  ao.lr = r.variant.lr.value_or(c.adapt.lr);
+  ao.curriculum = r.variant.curriculum;
+  ao.seed = r.seed;
+  ao.st_labels = label_options(c, r);
+  return ao;
+}
+
+Variant base_variant(const ExperimentConfig& c) {
+  Variant v;
+  v.sharing = c.labels.sharing;
+  v.budget_ms = c.labels.budget_ms;
+  v.tau = c.labels.score_threshold;
+  v.eps = {c.labels.filter.fov.eps.eps_max, c.labels.filter.fov.eps.eps_min};
+  v.fov = c.labels.fov_filter;
+  v.curriculum = c.adapt.curriculum;
+  return v;
 }
 
 namespace {
@@ -252,21 +275,14 @@ int Planner::labels_stage(const Run& r) {
   const int model = traits.learner_model ? source_stage(r.setup) : -1;
   if (model >= 0) s.what["model"] = ws_.plan[model].key;
   const int cp = traits.cp_model ? cp_stage() : -1;
+  if (cp >= 0) s.what["cp"] = ws_.plan[cp].key;
+  s.what["options"] = opt::to_json(label_options(c_, r));  // every option of the labels
   std::string detail;
   if (cp >= 0) {
-    s.what["cp"] = ws_.plan[cp].key;
-    const adapt::LabelOptions lo = label_options(c_, r);
-    s.what["sharing"] = adapt::effective_sharing(m, lo);
-    s.what["budget_ms"] = r.variant.budget_ms;
-    s.what["tau"] = r.variant.tau;
-    const bool fov = adapt::effective_fov_filter(m, lo);
-    s.what["fov"] = fov;
-    if (fov) s.what["eps"] = r.variant.eps;
-    if (s.what["sharing"] == "random") s.what["share_seed"] = r.seed;
     detail = fmt::format(" (T {:g} ms, τ {:g}", r.variant.budget_ms, r.variant.tau);
     if (!r.variant.sharing.empty()) detail += ", " + r.variant.sharing;
     if (r.variant.fov && !*r.variant.fov) detail += ", no FoV filter";
-    if (r.variant.eps != Variant{}.eps)
+    if (r.variant.eps != base_variant(c_).eps)
       detail += fmt::format(", ε {:g}/{:g}", r.variant.eps[0], r.variant.eps[1]);
     detail += ")";
   } else if (model >= 0) {
@@ -291,17 +307,13 @@ int Planner::run_index(Run r) {
   const pipeline::Plan& plan = ws_.plan;
   pipeline::Stage a;
   a.kind = "adapt";
-  a.what = {{"method", std::string(m.name())},
-            {"model", plan[model].key},
-            {"data", plan[data].key},
-            {"epochs", c_.adapt.epochs},
-            {"lr", r.variant.lr.value_or(c_.adapt.lr)},
-            {"limit", c_.adapt.limit},
-            {"val_limit", c_.adapt.val_limit}};
-  if (c_.adapt.batch_size) a.what["batch_size"] = *c_.adapt.batch_size;
-  if (traits.fine_tunes) a.what["seed"] = r.seed;
+  a.what = {
+      {"method", std::string(m.name())}, {"model", plan[model].key}, {"data", plan[data].key}};
   if (r.labels >= 0) a.what["labels"] = plan[r.labels].key;
-  if (traits.curriculum) a.what["curriculum"] = r.variant.curriculum;
+  // Every option of the run (the key's); its seed only where it changes something.
+  nlohmann::ordered_json options = opt::to_json(adapt_options(c_, r));
+  if (!traits.fine_tunes) options.erase("seed");
+  a.what["options"] = options;
   int source_data = -1;
   if (traits.source_data) {
     if (source_data_ < 0) source_data_ = data_stage(c_.source.data);
@@ -357,9 +369,7 @@ int Planner::add_run(const std::string& domain, const std::string& setup, std::s
 
 Matrix Planner::build() {
   for (const auto& [name, d] : c_.domains) m_.data_of_domain[name] = data_stage(d);
-  Variant base;
-  base.budget_ms = c_.labels.budget_ms;
-  base.tau = c_.labels.tau;
+  const Variant base = base_variant(c_);
   const auto has = [&](std::string_view name) {
     return std::any_of(c_.methods.begin(), c_.methods.end(),
                        [&](const auto* m) { return m->name() == name; });

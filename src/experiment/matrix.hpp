@@ -55,7 +55,12 @@ struct Matrix {
 /// Plans every stage of the experiment into ws.plan; the runs and their cells.
 Matrix plan_matrix(Workspace& ws);
 
-/// The label options of a run (its variant over the config's defaults).
+/// The label options of a run: its variant over the config's `labels:`.
 adapt::LabelOptions label_options(const ExperimentConfig& config, const Run& run);
+/// The adaptation options of a run: its variant over the config's `adapt:` (the run-time fields —
+/// device, time box, stop, resume — are the stage's).
+adapt::AdaptOptions adapt_options(const ExperimentConfig& config, const Run& run);
+/// The variant of Table I's runs: the config's own options.
+Variant base_variant(const ExperimentConfig& config);
 
 }  // namespace lde::experiment

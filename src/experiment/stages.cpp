@@ -121,14 +121,7 @@ Files adapt(Workspace& ws, const Run& run, int model, int data, int labels, int 
     in.source_name = "source";
   }
   const bool fine_tunes = run.method->traits().fine_tunes;
-  adapt::AdaptOptions ao;
-  ao.epochs = c.adapt.epochs;
-  ao.lr = run.variant.lr.value_or(c.adapt.lr);
-  ao.curriculum = run.variant.curriculum;
-  ao.limit = c.adapt.limit;
-  ao.val_limit = c.adapt.val_limit;
-  ao.seed = run.seed;
-  ao.batch_size = c.adapt.batch_size;
+  adapt::AdaptOptions ao = adapt_options(c, run);
   ao.resume = fine_tunes && fs::exists(in.out);
   ao.device = ws.options.device;
   ao.show_progress = ws.options.show_progress;

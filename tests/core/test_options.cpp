@@ -276,3 +276,50 @@ TEST(OptionsText, ScalarsFromTextAsYamlAndFlagsGiveThem) {
 
 }  // namespace
 }  // namespace lde::opt_test
+
+namespace lde::opt_test {
+namespace {
+
+// A struct that holds another's fields at its own level, as a member and as a base (the
+// experiment config's `adapt:` map: adapt::AdaptOptions' keys beside its own test_limit).
+struct WithEps {
+  Eps eps;
+  int own = 3;
+};
+inline void describe(opt::Fields<WithEps>& f) {
+  f.flatten(&WithEps::eps);
+  f("own", &WithEps::own, "a key of its own").ge(0);
+}
+struct FromEps : Eps {
+  int own = 4;
+};
+inline void describe(opt::Fields<FromEps>& f) {
+  f.flatten_base<Eps>();
+  f("own", &FromEps::own, "a key of its own");
+}
+
+TEST(OptionsFlatten, TheInnerKeysReadAndWriteAtTheOuterLevelWithTheirBoundsAndChecks) {
+  WithEps w;
+  opt::from_json(json::parse(R"({"eps_max": 0.9, "own": 7})"), w, "w.json");
+  EXPECT_DOUBLE_EQ(w.eps.eps_max, 0.9);
+  EXPECT_EQ(w.own, 7);
+  EXPECT_EQ(
+      opt::to_json(w).dump(),
+      opt::to_json(w.eps).dump().substr(0, opt::to_json(w.eps).dump().size() - 1) + ",\"own\":7}");
+  FromEps b;
+  opt::from_json(json::parse(R"({"eps_min": 0.7, "own": 1})"), b, "b.json");
+  EXPECT_DOUBLE_EQ(b.eps_min, 0.7);
+  EXPECT_EQ(b.own, 1);
+  // The inner struct's cross-field check still runs, blaming its key at the outer level.
+  try {
+    opt::from_json(json::parse(R"({"eps_max": 0.5, "eps_min": 0.6})"), b, "b.json", "adapt");
+    FAIL() << "no error";
+  } catch (const ConfigError& e) {
+    EXPECT_EQ(e.key(), "adapt.eps_min") << e.what();
+  }
+  EXPECT_THROW(opt::from_json(json::parse(R"({"eps": {"eps_max": 0.9}})"), w, "w.json"),
+               ConfigError);  // no sub-map
+}
+
+}  // namespace
+}  // namespace lde::opt_test

@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <string>
 
 #include "lde/core/error.hpp"
@@ -46,6 +47,46 @@ TEST(ExperimentConfig, MinimalFileTakesThePapersDefaults) {
   EXPECT_EQ(c.tables.focus_setup, "setup2");
   ASSERT_EQ(c.methods.size(), 2u);
   EXPECT_EQ(c.methods[1]->name(), "lde");
+}
+
+// Every option of the labels and of the adaptation is an experiment key, checked with its bounds
+// (include/lde/adapt/options.hpp), and written back by to_json (results.json's config).
+TEST(ExperimentConfig, EveryStageOptionIsAKey) {
+  const ExperimentConfig c = parse_experiment_config(std::string(kMinimal) + R"(adapt:
+  epochs: 4
+  schedule: [{epochs: 2, tau: 0.6}, {epochs: 2, tau: 0.3}]
+  ignore_below_tau: false
+  test_limit: 7
+labels:
+  budget_ms: inf
+  sharing: where2comm
+  filter: {fov: {eps: {eps_max: 0.9, eps_min: 0.7}}}
+  cpd: {cluster: {radius_m: 0.7}}
+  dota: {max_outer: 0.2}
+  st_positive: 0.7
+)", "x.yaml");
+  ASSERT_EQ(c.adapt.schedule.size(), 2u);
+  EXPECT_DOUBLE_EQ(c.adapt.schedule[1].tau, 0.3);
+  EXPECT_FALSE(c.adapt.ignore_below_tau);
+  EXPECT_EQ(c.adapt.test_limit, 7u);
+  EXPECT_TRUE(std::isinf(c.labels.budget_ms));
+  EXPECT_EQ(c.labels.sharing, "where2comm");
+  EXPECT_DOUBLE_EQ(c.labels.filter.fov.eps.eps_min, 0.7);
+  EXPECT_DOUBLE_EQ(c.labels.cpd.cluster.radius_m, 0.7);
+  EXPECT_DOUBLE_EQ(c.labels.st_positive, 0.7);
+  const auto j = to_json(c);
+  EXPECT_EQ(j["labels"]["budget_ms"], "inf");
+  EXPECT_EQ(j["adapt"]["schedule"][0]["tau"], 0.6);
+  EXPECT_EQ(j["adapt"]["test_limit"], 7);
+  EXPECT_EQ(j["labels"]["filter"]["fov"]["eps"]["eps_max"], 0.9);
+
+  const ConfigError e = error_of(std::string(kMinimal) + "adapt:\n  schedule: [{epochs: 0, tau: 0.5}]\n");
+  EXPECT_EQ(e.key(), "adapt.schedule[0].epochs");
+  EXPECT_NE(std::string(e.what()).find("line 11"), std::string::npos) << e.what();
+  EXPECT_EQ(error_of(std::string(kMinimal) + "labels: {st_positive: 0.1, st_ignore: 0.2}\n").key(), "labels.st_ignore");
+  EXPECT_EQ(error_of(std::string(kMinimal) + "labels: {filter: {min_score: 0.3}}\n").key(), "labels.filter.min_score");
+  EXPECT_EQ(error_of(std::string(kMinimal) + "labels: {sharing: best}\n").key(), "labels.sharing");
+  EXPECT_EQ(error_of(std::string(kMinimal) + "labels: {cpd: {cluster: {radius: 1}}}\n").key(), "labels.cpd.cluster.radius");
 }
 
 TEST(ExperimentConfig, UnknownKeysAreNamedWithTheirLine) {

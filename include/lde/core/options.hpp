@@ -132,7 +132,7 @@ struct Field {
   std::string key, help;
   std::string type_name;  // "number", "integer", "true/false", "string", "list of numbers", ...
   Bounds bounds;
-  bool is_bool = false;  // a plain bool (flags --x / --no-x)
+  bool is_bool = false;  // a bool or std::optional<bool> (flags --x / --no-x; unset: neither)
   bool is_list = false;  // std::vector / std::array (flags take comma-separated values)
   std::function<Value(const void* object)> get;
   std::function<void(void* object, const Value& v, const Bounds& bounds, const Where& where)> set;
@@ -395,7 +395,7 @@ class Fields {
     f.key = std::string(key);
     f.help = std::string(help);
     f.type_name = Codec<M>::type_name();
-    f.is_bool = std::is_same_v<M, bool>;
+    f.is_bool = std::is_same_v<M, bool> || std::is_same_v<M, std::optional<bool>>;
     f.is_list = detail::is_list<M>::value;
     if constexpr (NamedEnum<M>) {
       for (const auto& [value, name] : enum_names(M{})) f.bounds.names.emplace_back(name);
@@ -431,7 +431,36 @@ class Fields {
   /// Serialise the struct as a list of its fields in order ([lo, hi]) instead of a map.
   void as_list() { s_.as_list = true; }
 
+  /// The fields (and checks) of a described member struct, at this struct's level.
+  template <class M>
+  void flatten(M T::*member) {
+    flatten_at(schema_of<M>(),
+               [member](void* o) -> void* { return &(static_cast<T*>(o)->*member); });
+  }
+  /// The fields (and checks) of a described base struct: the experiment config's `adapt:` map is
+  /// adapt::AdaptOptions' keys and its own `test_limit`.
+  template <class B>
+  void flatten_base() {
+    static_assert(std::is_base_of_v<B, T>);
+    flatten_at(schema_of<B>(),
+               [](void* o) -> void* { return static_cast<B*>(static_cast<T*>(o)); });
+  }
+
  private:
+  void flatten_at(const Schema& inner, std::function<void*(void*)> at) {
+    const auto cat = [at](const void* o) -> const void* { return at(const_cast<void*>(o)); };
+    for (const Field& f : inner.fields) {
+      Field g = f;
+      g.get = [cat, get = f.get](const void* o) { return get(cat(o)); };
+      g.set = [at, set = f.set](void* o, const Value& v, const Bounds& b, const Where& w) {
+        set(at(o), v, b, w);
+      };
+      if (f.member) g.member = [at, m = f.member](void* o) { return m(at(o)); };
+      s_.fields.push_back(std::move(g));
+    }
+    for (const auto& check : inner.checks)
+      s_.checks.push_back([cat, check](const void* o) { return check(cat(o)); });
+  }
   Schema& s_;
 };
 

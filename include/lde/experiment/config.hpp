@@ -13,7 +13,9 @@
 #include <string>
 #include <vector>
 
+#include "lde/adapt/adapt.hpp"
 #include "lde/adapt/method.hpp"
+#include "lde/core/options.hpp"
 
 namespace lde::experiment {
 
@@ -46,19 +48,12 @@ struct CpSpec {
   std::vector<CpStage> stages;
 };
 
-struct AdaptSpec {
-  int epochs = 10;             // docs/methods.md
-  double lr = 1e-5;            // Adam
-  std::size_t limit = 0;       // first N adaptation frames (0: all)
-  std::size_t val_limit = 0;   // first N val frames for the curves (0: all)
+/// The adaptation options of every run (adapt::AdaptOptions' keys: epochs, lr, the curriculum, ...;
+/// the tables vary the rate and the curriculum switch) and the test split's frame limit.
+struct AdaptSpec : adapt::AdaptOptions {
   std::size_t test_limit = 0;  // first N test frames (0: all)
-  std::optional<int> batch_size;
 };
-
-struct LabelSpec {
-  double budget_ms = 300;  // T
-  double tau = 0.25;       // τ
-};
+void describe(opt::Fields<AdaptSpec>& f);
 
 /// Which tables beyond Table I, and their grids (the paper's values by default).
 struct TablesSpec {
@@ -91,7 +86,8 @@ struct ExperimentConfig {
   std::vector<std::string> setups;                       // setups adapted from, in table order
   std::vector<const adapt::AdaptMethod*> methods;        // Table I rows, in order
   AdaptSpec adapt;
-  LabelSpec labels;
+  adapt::LabelOptions
+      labels;  // how every method's labels are made; the tables vary T, τ, ε, sharing
   TablesSpec tables;
   BootstrapSpec bootstrap;
 };
