@@ -130,6 +130,89 @@ void check_positive(const Reader& r, const YAML::Node& n, const std::string& pat
   if (!(v > 0)) r.fail(n, path, fmt::format("must be > 0, got {}", v));
 }
 
+/// source: the one training run of the source detector and its setups.
+void read_source(const Reader& r, const YAML::Node& root, ExperimentConfig& c) {
+  const YAML::Node n = root["source"];
+  if (!n) r.fail(root, "source", "is required");
+  r.map(n, "source", {"data", "epochs", "setups"});
+  if (n["data"]) c.source.data = sim_data(r, n["data"], "source.data");
+  r.get(n, "source", "epochs", c.source.epochs);
+  if (c.source.epochs <= 0) r.fail(n["epochs"], "source.epochs", "must be > 0");
+  const YAML::Node s = n["setups"];
+  if (!s || !s.IsMap() || s.size() == 0)
+    r.fail(n, "source.setups", "must map each setup name to its step count");
+  for (const auto& kv : s) {
+    const std::string name = kv.first.as<std::string>();
+    const auto steps = r.value<std::int64_t>(kv.second, "source.setups." + name);
+    if (steps <= 0) r.fail(kv.second, "source.setups." + name, "must be > 0 steps");
+    c.source.setups.emplace_back(name, steps);
+  }
+}
+
+/// cp: the CP teacher's learning-rate stages.
+void read_cp(const Reader& r, const YAML::Node& root, ExperimentConfig& c) {
+  const YAML::Node n = root["cp"];
+  if (!n) r.fail(root, "cp", "is required");
+  r.map(n, "cp", {"data", "epochs", "init_setup", "stages"});
+  c.cp.data = c.source.data;
+  if (n["data"]) c.cp.data = sim_data(r, n["data"], "cp.data");
+  r.get(n, "cp", "epochs", c.cp.epochs);
+  if (c.cp.epochs <= 0) r.fail(n["epochs"], "cp.epochs", "must be > 0");
+  r.get(n, "cp", "init_setup", c.cp.init_setup);
+  const YAML::Node s = n["stages"];
+  if (!s || !s.IsSequence() || s.size() == 0)
+    r.fail(n, "cp.stages", "must list the stages ({lr, steps})");
+  for (std::size_t i = 0; i < s.size(); ++i) {
+    const std::string p = fmt::format("cp.stages[{}]", i);
+    r.map(s[i], p, {"lr", "steps"});
+    CpStage st;
+    r.get(s[i], p, "lr", st.lr, true);
+    r.get(s[i], p, "steps", st.steps, true);
+    check_positive(r, s[i]["lr"], p + ".lr", st.lr);
+    if (st.steps <= 0) r.fail(s[i]["steps"], p + ".steps", "must be > 0");
+    c.cp.stages.push_back(st);
+  }
+}
+
+/// tables: which tables beyond Table I, and their grids.
+void read_tables(const Reader& r, const YAML::Node& n, ExperimentConfig& c) {
+  r.map(n, "tables",
+        {"label_quality", "ablation", "budgets_ms", "taus", "eps", "lrs", "focus_domain",
+         "focus_setup"});
+  r.get(n, "tables", "label_quality", c.tables.label_quality);
+  r.get(n, "tables", "ablation", c.tables.ablation);
+  if (n["budgets_ms"]) c.tables.budgets_ms = r.list<double>(n["budgets_ms"], "tables.budgets_ms");
+  if (n["taus"]) c.tables.taus = r.list<double>(n["taus"], "tables.taus");
+  if (n["lrs"]) c.tables.lrs = r.list<double>(n["lrs"], "tables.lrs");
+  for (std::size_t i = 0; i < c.tables.lrs.size(); ++i) {
+    if (!(c.tables.lrs[i] > 0 && std::isfinite(c.tables.lrs[i])))
+      r.fail(n["lrs"][i], fmt::format("tables.lrs[{}]", i), "must be > 0");
+  }
+  if (const YAML::Node e = n["eps"]) {
+    if (!e.IsSequence()) r.fail(e, "tables.eps", "must be a list of [eps_max, eps_min] pairs");
+    c.tables.eps.clear();
+    for (std::size_t i = 0; i < e.size(); ++i) {
+      const auto pair = r.list<double>(e[i], fmt::format("tables.eps[{}]", i));
+      if (pair.size() != 2 || !(pair[0] > 0 && pair[0] <= 1) ||
+          !(pair[1] > 0 && pair[1] <= pair[0])) {
+        r.fail(e[i], fmt::format("tables.eps[{}]", i),
+               "must be [eps_max, eps_min] with 0 < eps_min <= eps_max <= 1");
+      }
+      c.tables.eps.push_back({pair[0], pair[1]});
+    }
+  }
+  for (std::size_t i = 0; i < c.tables.budgets_ms.size(); ++i) {
+    if (!(c.tables.budgets_ms[i] >= 0))
+      r.fail(n["budgets_ms"][i], fmt::format("tables.budgets_ms[{}]", i), "must be >= 0");
+  }
+  for (std::size_t i = 0; i < c.tables.taus.size(); ++i) {
+    if (!(c.tables.taus[i] >= 0 && c.tables.taus[i] < 1))
+      r.fail(n["taus"][i], fmt::format("tables.taus[{}]", i), "must be in [0, 1)");
+  }
+  r.get(n, "tables", "focus_domain", c.tables.focus_domain);
+  r.get(n, "tables", "focus_setup", c.tables.focus_setup);
+}
+
 }  // namespace
 
 ExperimentConfig parse_experiment_config(const std::string& text, const std::string& source) {
@@ -162,48 +245,8 @@ ExperimentConfig parse_experiment_config(const std::string& text, const std::str
     }
   }
 
-  // source
-  {
-    const YAML::Node n = root["source"];
-    if (!n) r.fail(root, "source", "is required");
-    r.map(n, "source", {"data", "epochs", "setups"});
-    if (n["data"]) c.source.data = sim_data(r, n["data"], "source.data");
-    r.get(n, "source", "epochs", c.source.epochs);
-    if (c.source.epochs <= 0) r.fail(n["epochs"], "source.epochs", "must be > 0");
-    const YAML::Node s = n["setups"];
-    if (!s || !s.IsMap() || s.size() == 0)
-      r.fail(n, "source.setups", "must map each setup name to its step count");
-    for (const auto& kv : s) {
-      const std::string name = kv.first.as<std::string>();
-      const auto steps = r.value<std::int64_t>(kv.second, "source.setups." + name);
-      if (steps <= 0) r.fail(kv.second, "source.setups." + name, "must be > 0 steps");
-      c.source.setups.emplace_back(name, steps);
-    }
-  }
-  // cp
-  {
-    const YAML::Node n = root["cp"];
-    if (!n) r.fail(root, "cp", "is required");
-    r.map(n, "cp", {"data", "epochs", "init_setup", "stages"});
-    c.cp.data = c.source.data;
-    if (n["data"]) c.cp.data = sim_data(r, n["data"], "cp.data");
-    r.get(n, "cp", "epochs", c.cp.epochs);
-    if (c.cp.epochs <= 0) r.fail(n["epochs"], "cp.epochs", "must be > 0");
-    r.get(n, "cp", "init_setup", c.cp.init_setup);
-    const YAML::Node s = n["stages"];
-    if (!s || !s.IsSequence() || s.size() == 0)
-      r.fail(n, "cp.stages", "must list the stages ({lr, steps})");
-    for (std::size_t i = 0; i < s.size(); ++i) {
-      const std::string p = fmt::format("cp.stages[{}]", i);
-      r.map(s[i], p, {"lr", "steps"});
-      CpStage st;
-      r.get(s[i], p, "lr", st.lr, true);
-      r.get(s[i], p, "steps", st.steps, true);
-      check_positive(r, s[i]["lr"], p + ".lr", st.lr);
-      if (st.steps <= 0) r.fail(s[i]["steps"], p + ".steps", "must be > 0");
-      c.cp.stages.push_back(st);
-    }
-  }
+  read_source(r, root, c);
+  read_cp(r, root, c);
   // domains
   {
     const YAML::Node n = root["domains"];
@@ -236,43 +279,7 @@ ExperimentConfig parse_experiment_config(const std::string& text, const std::str
   // every option of a stage can be set here, checked with its bounds.
   if (const YAML::Node n = root["adapt"]) opt::from_yaml(n, c.adapt, source, "adapt");
   if (const YAML::Node n = root["labels"]) opt::from_yaml(n, c.labels, source, "labels");
-  if (const YAML::Node n = root["tables"]) {
-    r.map(n, "tables",
-          {"label_quality", "ablation", "budgets_ms", "taus", "eps", "lrs", "focus_domain",
-           "focus_setup"});
-    r.get(n, "tables", "label_quality", c.tables.label_quality);
-    r.get(n, "tables", "ablation", c.tables.ablation);
-    if (n["budgets_ms"]) c.tables.budgets_ms = r.list<double>(n["budgets_ms"], "tables.budgets_ms");
-    if (n["taus"]) c.tables.taus = r.list<double>(n["taus"], "tables.taus");
-    if (n["lrs"]) c.tables.lrs = r.list<double>(n["lrs"], "tables.lrs");
-    for (std::size_t i = 0; i < c.tables.lrs.size(); ++i) {
-      if (!(c.tables.lrs[i] > 0 && std::isfinite(c.tables.lrs[i])))
-        r.fail(n["lrs"][i], fmt::format("tables.lrs[{}]", i), "must be > 0");
-    }
-    if (const YAML::Node e = n["eps"]) {
-      if (!e.IsSequence()) r.fail(e, "tables.eps", "must be a list of [eps_max, eps_min] pairs");
-      c.tables.eps.clear();
-      for (std::size_t i = 0; i < e.size(); ++i) {
-        const auto pair = r.list<double>(e[i], fmt::format("tables.eps[{}]", i));
-        if (pair.size() != 2 || !(pair[0] > 0 && pair[0] <= 1) ||
-            !(pair[1] > 0 && pair[1] <= pair[0])) {
-          r.fail(e[i], fmt::format("tables.eps[{}]", i),
-                 "must be [eps_max, eps_min] with 0 < eps_min <= eps_max <= 1");
-        }
-        c.tables.eps.push_back({pair[0], pair[1]});
-      }
-    }
-    for (std::size_t i = 0; i < c.tables.budgets_ms.size(); ++i) {
-      if (!(c.tables.budgets_ms[i] >= 0))
-        r.fail(n["budgets_ms"][i], fmt::format("tables.budgets_ms[{}]", i), "must be >= 0");
-    }
-    for (std::size_t i = 0; i < c.tables.taus.size(); ++i) {
-      if (!(c.tables.taus[i] >= 0 && c.tables.taus[i] < 1))
-        r.fail(n["taus"][i], fmt::format("tables.taus[{}]", i), "must be in [0, 1)");
-    }
-    r.get(n, "tables", "focus_domain", c.tables.focus_domain);
-    r.get(n, "tables", "focus_setup", c.tables.focus_setup);
-  }
+  if (const YAML::Node n = root["tables"]) read_tables(r, n, c);
   if (const YAML::Node n = root["bootstrap"]) {
     r.map(n, "bootstrap", {"replicates", "seed"});
     r.get(n, "bootstrap", "replicates", c.bootstrap.replicates);
