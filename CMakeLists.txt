@@ -58,6 +58,9 @@ find_library(LZF_LIBRARY lzf REQUIRED)
 find_path(LZF_INCLUDE_DIR lzf.h PATH_SUFFIXES liblzf REQUIRED)
 
 set(LDE_WARNINGS -Wall -Wextra -Wpedantic -Wno-sign-compare)
+# GCC 12 warns about every member a C++20 designated initializer leaves at its in-class default
+# ({.target_labels = true}: the point of designating them); the modules that use them say so.
+set(LDE_DESIGNATED_INIT -Wno-missing-field-initializers)
 
 set(LDE_SANITIZE_FLAGS)
 if(LDE_SANITIZE)
@@ -166,13 +169,15 @@ if(LDE_WITH_TORCH)
   # the torch-free pipeline: each its own library, so the layering is the build's, not a habit.
   file(GLOB_RECURSE _adapt_sources CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/adapt/*.cpp)
   add_library(lde_adapt STATIC ${_adapt_sources})
-  target_link_libraries(lde_adapt PUBLIC lde_nn)
-  target_compile_options(lde_adapt PRIVATE ${LDE_WARNINGS})
+  # lde_nn's torch PCH is reused only by targets compiled with the same flags: OpenMP's -fopenmp
+  # (it defines _REENTRANT) included, or GCC ignores it and every file parses torch in full.
+  target_link_libraries(lde_adapt PUBLIC lde_nn PRIVATE OpenMP::OpenMP_CXX)
+  target_compile_options(lde_adapt PRIVATE ${LDE_WARNINGS} ${LDE_DESIGNATED_INIT})
   target_precompile_headers(lde_adapt REUSE_FROM lde_nn)
   file(GLOB _experiment_sources CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/experiment/*.cpp)
   add_library(lde_experiment STATIC ${_experiment_sources})
-  target_link_libraries(lde_experiment PUBLIC lde_adapt lde_pipeline PRIVATE yaml-cpp)
-  target_compile_options(lde_experiment PRIVATE ${LDE_WARNINGS})
+  target_link_libraries(lde_experiment PUBLIC lde_adapt lde_pipeline PRIVATE yaml-cpp OpenMP::OpenMP_CXX)
+  target_compile_options(lde_experiment PRIVATE ${LDE_WARNINGS} ${LDE_DESIGNATED_INIT})
   target_precompile_headers(lde_experiment REUSE_FROM lde_nn)
 endif()
 

@@ -38,6 +38,9 @@ if(LDE_WITH_TORCH)
       lde_module_tests(${m} lde_nn)
     endif()
     if(TARGET test_${m})
+      if(NOT m STREQUAL "nn")
+        target_compile_options(test_${m} PRIVATE ${LDE_DESIGNATED_INIT})  # see the top CMakeLists.txt
+      endif()
       # Own PCH: GCC rejects lde_nn's (-fPIC) in an executable (-fPIE).
       target_precompile_headers(test_${m} PRIVATE ${CMAKE_SOURCE_DIR}/include/lde/nn/torch_pch.hpp)
       # LibTorch's glog lines and c10 warnings into lde::log(), as in the lde command line.

@@ -12,17 +12,19 @@
 #include <vector>
 
 #include "lde/adapt/method.hpp"
+#include "lde/labels/fov_filter.hpp"
 #include "workspace.hpp"
 
 namespace lde::experiment {
 
 /// What an adaptation run varies beyond method, setup and seed (Tables III–V, L).
 struct Variant {
-  std::string sharing;                   // empty: the method's
-  double budget_ms = 300;                // T
-  double tau = 0.25;                     // τ
-  std::array<double, 2> eps{0.95, 0.8};  // (ε_max, ε_min) of eq. (7)
-  std::optional<bool> fov;               // unset: the method's
+  std::string sharing;                                 // empty: the method's
+  double budget_ms = adapt::LabelOptions{}.budget_ms;  // T
+  double tau = adapt::LabelOptions{}.score_threshold;  // τ
+  std::array<double, 2> eps{labels::ShrinkOptions{}.eps_max,
+                            labels::ShrinkOptions{}.eps_min};  // eq. (7)
+  std::optional<bool> fov;                                     // unset: the method's
   bool curriculum = true;
   std::optional<double> lr;  // unset: the config's adapt.lr
 };

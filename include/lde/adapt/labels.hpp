@@ -17,6 +17,7 @@
 #include <string>
 #include <vector>
 
+#include "lde/comm/sharing.hpp"
 #include "lde/core/box.hpp"
 #include "lde/core/dataset.hpp"
 #include "lde/data/label_filter.hpp"
@@ -70,12 +71,12 @@ void write_label_set(const LabelSet& labels, const std::filesystem::path& path);
 
 struct LabelOptions {
   // CP labels (lde, lde-full, cp4adaptation)
-  std::string sharing;     // planner policy; empty: the method's (lde greedy, lde-full all,
-                           //   cp4adaptation where2comm); `random` is Table III's "Adapt FS ✗"
-  double budget_ms = 300;  // T, paper §V-A
-  int cell = 4;            // sharing cell a_h = a_w (docs/sharing.md)
-  std::uint64_t share_seed = 0;   // random policy
-  std::uint64_t fading_seed = 0;  // Rayleigh fading
+  std::string sharing;  // planner policy; empty: the method's (lde greedy, lde-full all,
+                        //   cp4adaptation where2comm); `random` is Table III's "Adapt FS ✗"
+  double budget_ms = comm::SharingOptions{}.budget_ms;  // T, paper §V-A (the planner's default)
+  int cell = 4;                                         // sharing cell a_h = a_w (docs/sharing.md)
+  std::uint64_t share_seed = 0;                         // random policy
+  std::uint64_t fading_seed = 0;                        // Rayleigh fading
   double score_threshold =
       0.25;  // τ: CP boxes below it are no labels (paper §V-A, docs/methods.md#lde)
   std::optional<bool>
