@@ -63,13 +63,18 @@ void read_test(const core::Dataset& ds, const fs::path& detections, std::size_t 
 
 Results collect_results(Workspace& ws, const Matrix& matrix) {
   Results out;
+  std::map<int, json> summaries;  // labels stage → its summary
   for (std::size_t i = 0; i < matrix.runs.size(); ++i) {
     const Run& r = matrix.runs[i];
     RunResult res;
     const pipeline::Stage& ad = ws.plan[r.adapt];
     const pipeline::Stage& ev = ws.plan[r.eval];
     if (r.labels >= 0 && ws.store.complete("labels", ws.plan[r.labels].key)) {
-      res.labels = label_summary(ws.store.dir("labels", ws.plan[r.labels].key) / "labels.json");
+      // A label set serves every seed and variant that shares it: read each file once.
+      auto [it, fresh] = summaries.try_emplace(r.labels);
+      if (fresh)
+        it->second = label_summary(ws.store.dir("labels", ws.plan[r.labels].key) / "labels.json");
+      res.labels = it->second;
     }
     if (ws.store.complete("adapt", ad.key))
       read_curve(ws.store.dir("adapt", ad.key) / "model.json", res);
